@@ -22,7 +22,7 @@ import yaml
 from ament_index_python.packages import get_package_prefix, get_package_share_directory
 from calib_sequencer.plan import check
 from calib_sequencer.procedure import TableLimits
-from calib_solver import calibration as calibration_file
+from autocal_core import calibration as calibration_file
 from calib_solver.report import truth_errors
 
 

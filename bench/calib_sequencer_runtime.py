@@ -43,7 +43,7 @@ def main():
     work.mkdir(parents=True, exist_ok=True)
     share = pathlib.Path(get_package_share_directory("calib_sequencer"))
     procedure_path = share / "procedures" / f"{args.procedure}.yaml"
-    layout = pathlib.Path(get_package_share_directory("imu_bridge"), "config", "layouts", "scc4.yaml")
+    layout = pathlib.Path(get_package_share_directory("autocal_core"), "layouts", "scc4.yaml")
     params = yaml.safe_load((pathlib.Path(get_package_share_directory("autocal"), "config", "rig.yaml")).read_text())
     sequencer = params["calib_sequencer"]["ros__parameters"]
     sequencer["output_root"] = str(work / "runs")

@@ -15,10 +15,11 @@ import time
 
 import numpy as np
 
-from calib_solver import outputs, recalibrate, synthetic_run
+from calib_solver import outputs, recalibrate
+from calib_sequencer import synthetic_run
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-LAYOUT = ROOT / "src" / "imu_bridge" / "config" / "layouts" / "scc4.yaml"
+LAYOUT = ROOT / "src" / "autocal_core" / "layouts" / "scc4.yaml"
 
 
 def main():

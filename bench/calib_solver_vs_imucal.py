@@ -15,7 +15,8 @@ import time
 import numpy as np
 from imucal import FerrarisCalibration, FerrarisSignalRegions
 
-from calib_solver import kinematics, synthetic
+from calib_solver import synthetic
+from autocal_core import kinematics
 from calib_solver.estimator import solve_triad
 from calib_solver.sections import observations_from_sections
 

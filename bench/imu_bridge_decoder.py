@@ -8,10 +8,10 @@ import time
 import numpy as np
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "src" / "imu_bridge"))
+sys.path.insert(0, str(ROOT / "src" / "autocal_core"))
 
 from imu_bridge.decoder import FrameDecoder, encode_frames  # noqa: E402
-from imu_bridge.layout import load_layout  # noqa: E402
+from autocal_core.layout import load_layout  # noqa: E402
 
 
 def measure(layout, data, read_size, repeat):
@@ -35,7 +35,7 @@ def main():
     parser.add_argument("--frames", type=int, default=200_000)
     parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args()
-    layout = load_layout(ROOT / "src/imu_bridge/config/layouts/scc4.yaml")
+    layout = load_layout(ROOT / "src/autocal_core/layouts/scc4.yaml")
     rng = np.random.default_rng(0)
     values = rng.normal(scale=50, size=(args.frames, len(layout.fields))).astype(np.float32)
     data = encode_frames(layout, np.arange(args.frames), values)

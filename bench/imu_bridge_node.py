@@ -28,7 +28,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import Imu, Temperature  # noqa: E402
 
 from imu_bridge.decoder import encode_frames  # noqa: E402
-from imu_bridge.layout import load_layout  # noqa: E402
+from autocal_core.layout import load_layout  # noqa: E402
 from imu_bridge.testing import PseudoTerminal  # noqa: E402
 from rostest_support import NodeProcess, ros_environment, wait_for  # noqa: E402
 
@@ -87,7 +87,7 @@ def sink(seconds):
     """A second process taking every Imu and Temperature message, so that the node has all its readers."""
     context = rclpy.Context()
     rclpy.init(context=context)
-    layout = load_layout(ROOT / "src/imu_bridge/config/layouts/scc4.yaml")
+    layout = load_layout(ROOT / "src/autocal_core/layouts/scc4.yaml")
     subscriber = Subscriber(context, layout, everything=True, raw_frames=False)
     time.sleep(seconds)  # a benchmark's fixed duration (ended early by the bench), not a synchronisation
     subscriber.close()
@@ -104,7 +104,7 @@ def main():
     args = parser.parse_args()
     if args.sink:
         return sink(args.sink)
-    layout = load_layout(ROOT / "src/imu_bridge/config/layouts/scc4.yaml")
+    layout = load_layout(ROOT / "src/autocal_core/layouts/scc4.yaml")
     total = int(args.rate * args.seconds)
     warmup = int(args.rate * 30)
     rng = np.random.default_rng(0)

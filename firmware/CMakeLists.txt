@@ -1,4 +1,4 @@
-# The interface firmware: a portable C99 core, the layout tables generated from imu_bridge's
+# The interface firmware: a portable C99 core, the layout tables generated from autocal_core's
 # layout files, and one port per target (host: simulation and unit tests; beaglebone: the board).
 cmake_minimum_required(VERSION 3.20)
 project(autocal_firmware C)
@@ -14,7 +14,7 @@ set(CMAKE_C_EXTENSIONS OFF)
 set(FW_WARNINGS -Wall -Wextra -Wpedantic -Wshadow -Wdouble-promotion -Werror)
 
 get_filename_component(FW_ROOT ${CMAKE_CURRENT_SOURCE_DIR}/.. ABSOLUTE)
-set(FW_LAYOUTS_DIR ${FW_ROOT}/src/imu_bridge/config/layouts)
+set(FW_LAYOUTS_DIR ${FW_ROOT}/src/autocal_core/layouts)
 file(GLOB FW_BOARDS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/boards/*.yaml)
 file(GLOB FW_LAYOUT_FILES CONFIGURE_DEPENDS ${FW_LAYOUTS_DIR}/*.yaml)
 set(FW_GENERATED ${CMAKE_CURRENT_BINARY_DIR}/generated/fw_layouts.c)
@@ -22,8 +22,8 @@ add_custom_command(
   OUTPUT ${FW_GENERATED}
   COMMAND ${FW_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/tools/gen_layout.py --output ${FW_GENERATED} ${FW_BOARDS}
   DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tools/gen_layout.py ${FW_BOARDS} ${FW_LAYOUT_FILES}
-          ${FW_ROOT}/src/imu_bridge/imu_bridge/layout.py
-  COMMENT "layout tables from the imu_bridge layout files"
+          ${FW_ROOT}/src/autocal_core/autocal_core/layout.py
+  COMMENT "layout tables from the layout files (src/autocal_core/layouts)"
   VERBATIM)
 
 set(FW_CORE_SOURCES

@@ -11,7 +11,7 @@ import pytest
 import yaml
 from mcap_ros2.reader import read_ros2_messages
 
-from calib_solver import calibration as calibration_file
+from autocal_core import calibration as calibration_file
 from rostest_support import ROOT, executable, ros_environment, wait_for
 
 SHORT = ROOT / "src" / "calib_sequencer" / "procedures" / "short.yaml"

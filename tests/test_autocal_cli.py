@@ -5,7 +5,7 @@ import subprocess
 import numpy as np
 import yaml
 
-from calib_solver import calibration as calibration_file
+from autocal_core import calibration as calibration_file
 from calib_solver import observations, synthetic
 from rostest_support import ROOT, executable, ros_environment
 

@@ -15,7 +15,7 @@ from rostest_support import wait_for
 from test_calib_sequencer_support import RunClient, trigger
 
 PROCEDURES = pathlib.Path(get_package_share_directory("calib_sequencer"), "procedures")
-LAYOUT = pathlib.Path(get_package_share_directory("imu_bridge"), "config", "layouts", "scc4.yaml")
+LAYOUT = pathlib.Path(get_package_share_directory("autocal_core"), "layouts", "scc4.yaml")
 # The simulator's Earth: the short procedure names it, so its automatic references are exact.
 EARTH = "latitude: 49.2\nheading: 0.0\n"
 
@@ -88,7 +88,7 @@ def read_csv(path):
 
 def test_short_procedure_end_to_end_matches_ground_truth_and_replays_offline_from_a_bag_both_readers_read(
         rig_factory):
-    from calib_solver import calibration as calibration_module
+    from autocal_core import calibration as calibration_module
     from calib_solver import observations as obs_module
     from calib_solver.recalibrate import recalibrate
 

@@ -8,7 +8,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from calib_interfaces.srv import Solve
-from calib_solver import calibration, observations, synthetic
+from calib_solver import observations, synthetic
+from autocal_core import calibration
 from rostest_support import wait_for
 
 

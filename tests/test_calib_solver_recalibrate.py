@@ -8,11 +8,13 @@ import pytest
 import yaml
 
 from calib_sequencer import replay
-from calib_solver import calibration, observations, outputs, recalibrate, synthetic_run
+from calib_solver import observations, outputs, recalibrate
+from autocal_core import calibration
+from calib_sequencer import synthetic_run
 from calib_solver.recalibrate import RecalibrationError
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-LAYOUT = ROOT / "src" / "imu_bridge" / "config" / "layouts" / "scc4.yaml"
+LAYOUT = ROOT / "src" / "autocal_core" / "layouts" / "scc4.yaml"
 
 
 @pytest.fixture(scope="module")

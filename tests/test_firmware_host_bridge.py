@@ -14,7 +14,7 @@ from rostest_support import wait_for
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 FW_HOST = ROOT / "firmware" / "build" / "host" / "fw_host"
-LAYOUTS = ROOT / "src" / "imu_bridge" / "config" / "layouts"
+LAYOUTS = ROOT / "src" / "autocal_core" / "layouts"
 
 
 class HostPort:
@@ -85,7 +85,7 @@ def read_frames(port_path, layout, count, timeout):
 
 
 def test_real_time_frames_through_a_pty_decode_with_the_bridge_decoder(host_port):
-    from imu_bridge.layout import load_layout
+    from autocal_core.layout import load_layout
 
     layout = load_layout(LAYOUTS / "scc4.yaml")
     port = host_port("--layout", "scc4", "--sim-rate", "7.5")
@@ -110,7 +110,7 @@ def test_real_time_frames_through_a_pty_decode_with_the_bridge_decoder(host_port
 
 
 def test_a_failed_module_shows_in_the_status_field_not_as_lost_frames(host_port):
-    from imu_bridge.layout import load_layout
+    from autocal_core.layout import load_layout
 
     layout = load_layout(LAYOUTS / "scc4.yaml")
     port = host_port("--layout", "scc4", "--sim-rate", "3", "--sim-fail", "1")
@@ -135,8 +135,8 @@ def test_the_imu_bridge_node_publishes_the_firmware_frames(host_port, node_proce
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Imu
 
-    from calib_solver.calibration import load
-    from imu_bridge.layout import load_layout
+    from autocal_core.calibration import load
+    from autocal_core.layout import load_layout
 
     sys.path.insert(0, str(ROOT / "firmware" / "tools"))
     import reference

@@ -13,9 +13,9 @@ FIRMWARE = ROOT / "firmware"
 sys.path.insert(0, str(FIRMWARE / "tools"))
 import gen_layout  # noqa: E402
 
-from imu_bridge.layout import load_layout  # noqa: E402
+from autocal_core.layout import load_layout  # noqa: E402
 
-LAYOUTS = ROOT / "src" / "imu_bridge" / "config" / "layouts"
+LAYOUTS = ROOT / "src" / "autocal_core" / "layouts"
 
 
 @pytest.mark.parametrize("name", ["scc4", "six_dof"])

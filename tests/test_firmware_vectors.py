@@ -12,14 +12,14 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 FIRMWARE = ROOT / "firmware"
 VECTORS = FIRMWARE / "test" / "vectors"
 HOST_BUILD = FIRMWARE / "build" / "host"
-LAYOUTS = ROOT / "src" / "imu_bridge" / "config" / "layouts"
+LAYOUTS = ROOT / "src" / "autocal_core" / "layouts"
 sys.path.insert(0, str(FIRMWARE / "tools"))
 import reference  # noqa: E402
 
-from calib_solver import constants  # noqa: E402
-from calib_solver.calibration import Calibration, load  # noqa: E402
+from calib_solver import calconsts as constants  # noqa: E402
+from autocal_core.calibration import Calibration, load  # noqa: E402
 from imu_bridge.decoder import FrameDecoder, encode_frames  # noqa: E402
-from imu_bridge.layout import load_layout  # noqa: E402
+from autocal_core.layout import load_layout  # noqa: E402
 
 CUTOFF_HZ = 5.0  # tools/make_vectors.py
 F32_EPS = float(np.finfo(np.float32).eps)
@@ -122,7 +122,7 @@ def test_host_port_matches_the_reference_to_float32_precision(tmp_path, mode, cu
 
 
 def test_the_vectors_calconsts_are_the_solvers_output():
-    """firmware/test/vectors/cal is exactly what calib_solver.constants writes for the vectors' calibration."""
+    """firmware/test/vectors/cal is exactly what calib_solver.calconsts writes for the vectors' calibration."""
     cal = load(VECTORS / "pipeline_scc4_calibration.yaml")
     assert (VECTORS / "cal" / "calConsts.h").read_text() == constants.header_text(cal)
     assert (VECTORS / "cal" / "calConsts.c").read_text() == constants.source_text(cal)

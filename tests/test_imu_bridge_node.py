@@ -12,12 +12,12 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from sensor_msgs.msg import Imu, Temperature
 
 from imu_bridge.decoder import encode_frame
-from imu_bridge.layout import load_layout
+from autocal_core.layout import load_layout
 from imu_bridge.testing import PseudoTerminal
 from imu_bridge_listener import Listener
 from rostest_support import ROOT, wait_for
 
-SCC4 = load_layout(ROOT / "src/imu_bridge/config/layouts/scc4.yaml")
+SCC4 = load_layout(ROOT / "src/autocal_core/layouts/scc4.yaml")
 G, RAD = 9.80665, math.pi / 180
 
 
@@ -341,7 +341,7 @@ def test_a_lost_port_is_reopened_and_reported(node_processes, pty, listen):
 
 def test_an_invalid_layout_is_refused_at_start_up(node_processes, pty, tmp_path):
     bad = tmp_path / "bad_layout.yaml"
-    bad.write_text((ROOT / "src/imu_bridge/config/layouts/scc4.yaml").read_text().replace(
+    bad.write_text((ROOT / "src/autocal_core/layouts/scc4.yaml").read_text().replace(
         "acc4: {kind: accel, x: acc4.x", "acc4: {kind: accel, x: acc9.x"))
     bridge = start_bridge(node_processes, pty, f"layout_file:={bad}")
     wait_for(lambda: not bridge.alive(), 20, message="the node to refuse the layout")

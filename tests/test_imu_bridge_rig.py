@@ -14,8 +14,8 @@ from calib_interfaces.msg import RawFrame
 from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import Imu, Temperature
 
-from calib_solver import kinematics
-from imu_bridge.layout import load_layout
+from autocal_core import kinematics
+from autocal_core.layout import load_layout
 from rig_sim.error_model import build_error_model
 from rig_sim.rig import RigOptions, SimulatedRig
 from rig_sim.sensor_unit import LinkFaults, SensorUnit, SensorUnitEmulator, StaticTable
@@ -23,7 +23,7 @@ from imu_bridge_listener import Listener
 from rostest_support import ROOT, wait_for
 
 G, RAD = 9.80665, math.pi / 180
-SCC4 = load_layout(ROOT / "src/imu_bridge/config/layouts/scc4.yaml")
+SCC4 = load_layout(ROOT / "src/autocal_core/layouts/scc4.yaml")
 MODEL = ROOT / "src/rig_sim/config/error_model_scc4.yaml"
 
 
@@ -249,7 +249,7 @@ def test_link_faults_are_counted_and_never_published(node_processes, listen, tmp
 
 def test_the_six_dof_layout_needs_no_code(node_processes, listen, tmp_path):
     """The source's reduced unit (6-DOF + two temperatures, 48-byte frames) from its layout file alone."""
-    layout_file = ROOT / "src/imu_bridge/config/layouts/six_dof.yaml"
+    layout_file = ROOT / "src/autocal_core/layouts/six_dof.yaml"
     layout = load_layout(layout_file)
     sim = SimulatedRig(RigOptions(imu_link=tmp_path / "imu", layout_file=layout_file, seed=2))
     sim.start()

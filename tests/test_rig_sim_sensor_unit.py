@@ -1,4 +1,4 @@
-"""The simulated sensor unit: physics against calib_solver.kinematics, the error model and its exact corrections, the firmware chain, and the stream over its pty."""
+"""The simulated sensor unit: physics against autocal_core.kinematics, the error model and its exact corrections, the firmware chain, and the stream over its pty."""
 
 import copy
 import pathlib
@@ -13,8 +13,8 @@ import yaml
 from hypothesis import given, settings, strategies as st
 from scipy.signal import butter
 
-from calib_solver import kinematics
-from imu_bridge.layout import load_layout
+from autocal_core import kinematics
+from autocal_core.layout import load_layout
 from rostest_support import wait_for
 from rig_sim.error_model import ErrorModelError, build_error_model, load_error_model
 from rig_sim.firmware import FirmwareChain, butterworth2
@@ -23,7 +23,7 @@ from rig_sim.rig import RigOptions, SimulatedRig
 from rig_sim.sensor_unit import LinkFaults, SensorUnit, SensorUnitEmulator, StaticTable
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-LAYOUTS = ROOT / "src" / "imu_bridge" / "config" / "layouts"
+LAYOUTS = ROOT / "src" / "autocal_core" / "layouts"
 MODELS = ROOT / "src" / "rig_sim" / "config"
 SYNC = b"\xff" * 8
 

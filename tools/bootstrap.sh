@@ -82,7 +82,7 @@ fi
 
 # --- firmware ---------------------------------------------------------------
 if [ "$build_firmware" = 1 ] && [ -f firmware/CMakeLists.txt ]; then
-    fw_hash=$(tree_hash firmware src/imu_bridge/config src/imu_bridge/imu_bridge/layout.py src/calib_solver)
+    fw_hash=$(tree_hash firmware src/autocal_core src/calib_solver)
     if [ "$(cat "$stamps/firmware" 2>/dev/null)" != "$fw_hash" ]; then
         say "firmware build"
         if ! "$root/firmware/build.sh" >"$stamps/firmware.log" 2>&1; then

@@ -1,5 +1,5 @@
 # The reference sensor unit's wiring: which SCC1300 module and channel feeds each field of the
-# layout src/imu_bridge/config/layouts/scc4.yaml (the frame itself is defined there only).
+# layout src/autocal_core/layouts/scc4.yaml (the frame itself is defined there only).
 # Modules 1, 2, 4: SCC1300-D02; module 3: SCC1300-D04. cs_*: chip-select numbers of the port
 # (the BeagleBone port maps number n to the n-th spidev device it is given).
 layout: scc4

@@ -1,4 +1,4 @@
-# The source's reduced unit (layout src/imu_bridge/config/layouts/six_dof.yaml): three SCC1300-D02
+# The source's reduced unit (layout src/autocal_core/layouts/six_dof.yaml): three SCC1300-D02
 # modules with their gyros on x, y and z; the accelerometer and temperatures of module 1.
 layout: six_dof
 modules:

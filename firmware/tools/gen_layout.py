@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Generates the firmware's layout tables (fw_layouts.c) from imu_bridge's layout files and the board files."""
+"""Generates the firmware's layout tables (fw_layouts.c) from the layout files (src/autocal_core/layouts) and the board files."""
 
 import argparse
 import pathlib
@@ -8,11 +8,11 @@ import sys
 import yaml
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
-# One source of truth: the frame layout is read by imu_bridge's own loader.
-sys.path.insert(0, str(ROOT / "src" / "imu_bridge"))
-from imu_bridge.layout import LayoutError, load_layout  # noqa: E402
+# One source of truth: the frame layout is read by the project's own loader (autocal_core.layout).
+sys.path.insert(0, str(ROOT / "src" / "autocal_core"))
+from autocal_core.layout import LayoutError, load_layout  # noqa: E402
 
-LAYOUTS = ROOT / "src" / "imu_bridge" / "config" / "layouts"
+LAYOUTS = ROOT / "src" / "autocal_core" / "layouts"
 VARIANTS = {"D02": 0, "D04": 1}
 CHANNELS = {  # module channel -> (C source, field kind it must feed)
     "rate": ("FW_SRC_GYRO_RATE", "gyro"),

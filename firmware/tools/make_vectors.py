@@ -10,13 +10,13 @@ import numpy as np
 HERE = pathlib.Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 VECTORS = ROOT / "firmware" / "test" / "vectors"
-sys.path[:0] = [str(HERE), str(ROOT / "src" / "imu_bridge"), str(ROOT / "src" / "calib_solver")]
+sys.path[:0] = [str(HERE), str(ROOT / "src" / "autocal_core"), str(ROOT / "src" / "calib_solver")]
 import reference  # noqa: E402
-from calib_solver import constants  # noqa: E402
-from calib_solver.calibration import Calibration, TriadCalibration  # noqa: E402
-from imu_bridge.layout import load_layout  # noqa: E402
+from calib_solver import calconsts as constants  # noqa: E402
+from autocal_core.calibration import Calibration, TriadCalibration  # noqa: E402
+from autocal_core.layout import load_layout  # noqa: E402
 
-LAYOUTS = ROOT / "src" / "imu_bridge" / "config" / "layouts"
+LAYOUTS = ROOT / "src" / "autocal_core" / "layouts"
 TICKS = 400  # 40 frames at 50 Hz
 CUTOFF_HZ = 5.0  # also in test/test_vectors.c
 SYNC = b"\xff" * 8

@@ -7,6 +7,7 @@
   <maintainer email="autocal@example.invalid">autocal developers</maintainer>
   <license>MIT</license>
 
+  <exec_depend>autocal_core</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>calib_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

@@ -7,12 +7,12 @@
   <maintainer email="autocal@example.invalid">autocal developers</maintainer>
   <license>MIT</license>
 
+  <exec_depend>autocal_core</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>calib_interfaces</exec_depend>
-  <exec_depend>calib_solver</exec_depend>
   <exec_depend>python3-serial</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

@@ -41,8 +41,8 @@ def _layout_path(args, params):
         path = pathlib.Path(args.layout)
     else:
         configured = params.get("imu_bridge", {}).get("layout_file") or ""
-        path = pathlib.Path(configured) if configured else rig.share_file("imu_bridge", "config", "layouts", "scc4.yaml")
-    from imu_bridge.layout import LayoutError, load_layout
+        path = pathlib.Path(configured) if configured else default_layout_file()
+    from autocal_core.layout import LayoutError, default_layout_file, load_layout
     try:
         load_layout(path)
     except LayoutError as exc:
@@ -230,7 +230,7 @@ def _keep_with_run(result, rig_, work):
 
 
 def _report_run(result, rig_):
-    from calib_solver import calibration as calibration_file
+    from autocal_core import calibration as calibration_file
     if result.run_directory:
         print(f"run directory: {result.run_directory}")
     if not result.success:
@@ -382,8 +382,8 @@ def table(args):
 
 def live(args):
     from autocal.client import ClientError
-    from imu_bridge.layout import LayoutError, load_layout
-    path = pathlib.Path(args.layout) if args.layout else rig.share_file("imu_bridge", "config", "layouts", "scc4.yaml")
+    from autocal_core.layout import LayoutError, default_layout_file, load_layout
+    path = pathlib.Path(args.layout) if args.layout else default_layout_file()
     try:
         layout = load_layout(path)
     except (LayoutError, OSError) as exc:

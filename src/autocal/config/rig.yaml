@@ -5,7 +5,7 @@
 # holds what a rig's operator sets. The table limits are SYSTEM.md section 3's defaults.
 rig_sim:
   ros__parameters:
-    layout_file: ""            # empty: imu_bridge's config/layouts/scc4.yaml
+    layout_file: ""            # empty: autocal_core's layouts/scc4.yaml
     error_model_file: ""       # empty: rig_sim's config/error_model_<layout>.yaml
     seed: 1
     latitude_deg: 49.2         # where the simulated table stands (Brno), x axis north
@@ -14,7 +14,7 @@ imu_bridge:
   ros__parameters:
     port: /dev/ttyUSB0         # the BeagleBone's UART (USB serial)
     baud: 921600
-    layout_file: ""            # empty: share/imu_bridge/config/layouts/scc4.yaml
+    layout_file: ""            # empty: share/autocal_core/layouts/scc4.yaml
     calibration_file: ""       # a calibration.yaml for the calibrated imu/<imu>/data streams
     accel_noise: 0.003         # g RMS, covariance diagonals (SCC1300-D02 datasheet)
     gyro_noise: 0.06           # deg/s RMS

@@ -20,7 +20,7 @@ from calib_interfaces.msg import StepEvent
 from calib_interfaces.srv import Solve
 from calib_solver import observations as obs_module
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from imu_bridge.layout import LayoutError, load_layout
+from autocal_core.layout import LayoutError, default_layout_file, load_layout
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.parameter import parameter_value_to_python
@@ -243,9 +243,7 @@ class Sequencer(Node):
     def _load_layout(self):
         path = self._param("layout_file")
         if not path:
-            from ament_index_python.packages import get_package_share_directory
-
-            path = str(pathlib.Path(get_package_share_directory("imu_bridge"), "config", "layouts", "scc4.yaml"))
+            path = str(default_layout_file())
         try:
             return load_layout(path)
         except LayoutError as error:

@@ -3,7 +3,7 @@
 import dataclasses
 
 import numpy as np
-from calib_solver import kinematics
+from autocal_core import kinematics
 from rotary_table import profile
 
 from calib_sequencer.procedure import Issue, ProcedureError

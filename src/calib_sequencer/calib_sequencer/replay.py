@@ -62,7 +62,7 @@ def read_run(path):
 
 def observations_from_bag(path, layout=None):
     """The run's observations re-averaged from the recorded raw frames, exactly as the run averaged them."""
-    from imu_bridge.layout import parse_layout
+    from autocal_core.layout import parse_layout
 
     run = read_run(path)
     if layout is None:

@@ -3,7 +3,7 @@ calib_sequencer:
   ros__parameters:
     # Where run directories (<time>-<unit>/) are made when the goal names none.
     output_root: runs
-    # The sensor unit's layout; empty: imu_bridge's share/imu_bridge/config/layouts/scc4.yaml.
+    # The sensor unit's layout; empty: share/autocal_core/layouts/scc4.yaml.
     layout_file: ""
     # s at rest after a move before a STATIC or REMOVE_OFFSET window opens.
     settle_time: 0.5

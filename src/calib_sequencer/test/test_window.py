@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 import yaml
 from calib_solver import observations as obs_module
-from imu_bridge.layout import load_layout
+from autocal_core.layout import load_layout
 
 from calib_sequencer import window as window_module
 
-LAYOUT = load_layout(pathlib.Path(__file__).resolve().parents[2] / "imu_bridge" / "config" / "layouts" / "scc4.yaml")
+LAYOUT = load_layout(pathlib.Path(__file__).resolve().parents[2] / "autocal_core" / "layouts" / "scc4.yaml")
 
 
 def frames(start, count, seed=1):

@@ -20,10 +20,11 @@ import math
 from typing import Optional, Sequence
 
 import numpy as np
+import yaml
 from scipy import stats
 
-from . import kinematics
-from .calibration import Calibration, TriadCalibration
+from autocal_core import kinematics
+from autocal_core.calibration import Calibration, TriadCalibration
 from .observations import Observation, by_triad
 
 METHODS = ("sensor_model", "correction")
@@ -48,6 +49,28 @@ class SolveOptions:
     temperature: bool = False        # fit a linear temperature term of bias
     outlier_sigma: float = 5.0       # flag an observation beyond this many sigma
     mount: Optional[tuple] = None    # R_mount of KINEMATICS.md (3x3 rows), for Earth rate and force from poses
+
+    @classmethod
+    def parse(cls, options=None, source="options", defaults=None):
+        """The one way in: options from None, YAML text, a mapping or SolveOptions, over defaults.
+
+        defaults (a mapping, e.g. the solver node's parameters or a run's online options) are taken
+        for every option the given ones leave out; errors name the source, the entry and the allowed values.
+        """
+        if isinstance(options, SolveOptions):
+            options = options.to_dict()
+        if isinstance(options, str):
+            try:
+                options = yaml.safe_load(options) if options.strip() else {}
+            except yaml.YAMLError as exc:
+                mark = getattr(exc, "problem_mark", None)
+                where = f" (line {mark.line + 1})" if mark is not None else ""
+                raise SolveError(f"{source}: not YAML{where}: {getattr(exc, 'problem', None) or exc}") from None
+        if options is not None and not isinstance(options, dict):
+            raise SolveError(f"{source}: expected a mapping of option names to values")
+        merged = dict(defaults or {})
+        merged.update(options or {})
+        return cls.from_mapping(merged, source)
 
     @classmethod
     def from_mapping(cls, mapping, source="options"):

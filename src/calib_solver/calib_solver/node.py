@@ -9,10 +9,10 @@ from rclpy.node import Node
 from calib_interfaces.msg import ResidualSummary
 from calib_interfaces.srv import Solve
 
-from .calibration import CalibrationError
-from .estimator import EARTH_RATE_MODES, METHODS, SolveError
+from autocal_core.calibration import CalibrationError
+from .estimator import EARTH_RATE_MODES, METHODS, SolveError, SolveOptions
 from .observations import ObservationError
-from .outputs import parse_options, solve_file
+from .outputs import solve_file
 
 
 class SolverNode(Node):
@@ -48,11 +48,9 @@ class SolverNode(Node):
 
     def on_solve(self, request, response):
         try:
-            options = self.default_options()
-            overrides = parse_options_mapping(request.options_yaml)
-            options.update(overrides)
+            options = SolveOptions.parse(request.options_yaml, "options_yaml", defaults=self.default_options())
             result = solve_file(request.observation_file, request.output_file or None,
-                                parse_options(options, "options_yaml"), unit=request.unit_name,
+                                options, unit=request.unit_name,
                                 run=request.run_id, procedure_name=request.procedure_name,
                                 procedure_hash=request.procedure_hash)
         except (ObservationError, SolveError, CalibrationError, OSError) as exc:
@@ -74,18 +72,6 @@ class SolverNode(Node):
                 rms_residual=[float(v) for v in fit["rms_residual"]], flags=list(triad.flags)))
         self.get_logger().info(f"solved {request.observation_file}: {response.calibration_file}")
         return response
-
-
-def parse_options_mapping(text):
-    """The request's options_yaml as a mapping (validated later with the node's defaults)."""
-    import yaml
-    try:
-        data = yaml.safe_load(text) if text and text.strip() else {}
-    except yaml.YAMLError as exc:
-        raise SolveError(f"options_yaml: not YAML: {exc}") from None
-    if not isinstance(data, dict):
-        raise SolveError("options_yaml: expected a mapping of option names to values")
-    return data
 
 
 def main(args=None):

@@ -5,10 +5,9 @@ from __future__ import annotations
 import dataclasses
 import pathlib
 
-import yaml
+from autocal_core.calibration import Calibration, save
 
-from . import constants, observations, report
-from .calibration import Calibration, save
+from . import calconsts, observations, report
 from .estimator import SolveError, SolveOptions, solve
 
 REPORT_NAME = "report.html"
@@ -23,24 +22,10 @@ class SolveResult:
     report_file: pathlib.Path
 
 
-def parse_options(options, source="options"):
-    """SolveOptions from None, a mapping, YAML text or SolveOptions; errors name the entry."""
-    if isinstance(options, SolveOptions):
-        return options
-    if isinstance(options, str):
-        try:
-            options = yaml.safe_load(options) if options.strip() else {}
-        except yaml.YAMLError as exc:
-            raise SolveError(f"{source}: not YAML: {exc}") from None
-    if options is not None and not isinstance(options, dict):
-        raise SolveError(f"{source}: expected a mapping of option names to values")
-    return SolveOptions.from_mapping(options or {}, source)
-
-
 def write_outputs(calibration: Calibration, calibration_file) -> SolveResult:
     """Writes the calibration and, beside it, the firmware constants and the HTML report."""
     path = save(calibration, calibration_file)
-    header, source = constants.write(calibration, path.parent)
+    header, source = calconsts.write(calibration, path.parent)
     html = report.write_html(calibration, path.parent / REPORT_NAME)
     return SolveResult(calibration, path, header, source, html)
 
@@ -49,7 +34,7 @@ def solve_file(observation_file, output_file=None, options=None, unit="", run=""
                procedure_hash="") -> SolveResult:
     """Solves an observation file; the calibration goes to output_file (default: beside the CSV)."""
     observation_file = pathlib.Path(observation_file)
-    opts = parse_options(options)
+    opts = SolveOptions.parse(options)
     obs = observations.read(observation_file)
     cal = solve(obs, opts, unit=unit, run=run,
                 procedure={"name": procedure_name, "sha256": procedure_hash},

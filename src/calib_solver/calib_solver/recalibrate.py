@@ -20,7 +20,7 @@ import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from . import calibration as calibration_file
+from autocal_core import calibration as calibration_file
 from . import observations as obsmod
 from .estimator import SolveError, SolveOptions, solve
 from .outputs import REPORT_NAME, write_outputs
@@ -276,10 +276,8 @@ def recalibrate(run_or_bag_path, out_dir, options: Optional[dict] = None) -> Rec
 
     recording = read_recording(run_or_bag_path)
     online, online_path = _run_calibration(recording.bag_file)
-    solver_options = dict(online.options) if online is not None else {}
-    solver_options.update(options)
     try:
-        opts = SolveOptions.from_mapping(solver_options, "options")
+        opts = SolveOptions.parse(options, "options", defaults=online.options if online is not None else None)
     except SolveError as exc:
         raise RecalibrationError(str(exc)) from None
     obs = window_observations(recording, trim_start, trim_end)

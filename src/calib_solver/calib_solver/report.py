@@ -9,7 +9,7 @@ import pathlib
 
 import numpy as np
 
-from .calibration import Calibration
+from autocal_core.calibration import Calibration
 
 QUANTITIES = {"max_abs_residual": "largest absolute residual", "rms_residual": "RMS residual"}
 

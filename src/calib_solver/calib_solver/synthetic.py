@@ -7,7 +7,7 @@ from typing import Optional
 
 import numpy as np
 
-from . import kinematics
+from autocal_core import kinematics
 from .estimator import window_mean
 from .observations import Observation
 

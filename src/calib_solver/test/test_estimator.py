@@ -43,7 +43,7 @@ def test_noise_free_multi_rate_gyro_with_earth_rate_known_is_exact(method):
 
 
 def test_earth_rate_known_uses_the_mounting_rotation():
-    from calib_solver import kinematics
+    from autocal_core import kinematics
     rng = np.random.default_rng(13)
     sensor = syn.Sensor.random(rng)
     mount = kinematics.rot_z(30.0) @ kinematics.rot_x(10.0)

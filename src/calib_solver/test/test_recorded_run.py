@@ -6,7 +6,8 @@ import shutil
 import numpy as np
 import pytest
 
-from calib_solver import calibration, observations, outputs, recalibrate
+from calib_solver import observations, outputs, recalibrate
+from autocal_core import calibration
 
 RUN = pathlib.Path(__file__).resolve().parents[3] / "bags" / "sim_short_run"
 

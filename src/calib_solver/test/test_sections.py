@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from calib_solver import kinematics, synthetic
+from calib_solver import synthetic
+from autocal_core import kinematics
 from calib_solver.estimator import SolveOptions, solve
 from calib_solver.observations import ObservationError
 from calib_solver.sections import observations_from_sections

@@ -3,7 +3,7 @@ imu_bridge:
   ros__parameters:
     port: /dev/ttyUSB0
     baud: 921600
-    layout_file: ""          # empty: share/imu_bridge/config/layouts/scc4.yaml
+    layout_file: ""          # empty: share/autocal_core/layouts/scc4.yaml
     calibration_file: ""     # calib_solver's calibration YAML; empty: raw data only
     frame_id_prefix: ""
     rate_hz: 0.0             # 0: the layout's rate_hz

@@ -6,7 +6,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from imu_bridge.layout import SYNC
+from autocal_core.layout import SYNC
 
 # Values at or beyond 2^127 are refused like non-finite ones: a frame cut short by the next frame's
 # sync bytes always ends in such a value (its last float's top byte is 0xFF), so the check catches

@@ -17,9 +17,9 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu, Temperature
 
-from imu_bridge.calibration import CalibrationError, CalibrationMismatch, load_corrections
+from imu_bridge.corrections import CalibrationError, CalibrationMismatch, load_corrections
 from imu_bridge.decoder import FrameDecoder
-from imu_bridge.layout import LayoutError, load_layout
+from autocal_core.layout import LayoutError, default_layout_file, load_layout
 from imu_bridge.range_switch import RangeSwitch
 from imu_bridge.serial_link import OPEN, SerialLink
 from imu_bridge.serialized import imu_template, raw_frame_template, temperature_template
@@ -28,12 +28,6 @@ from imu_bridge.timestamps import SampleClock
 G = 9.80665  # m/s^2 per g (docs/contracts.md)
 _STAMP, _DOUBLE, _UINT64 = struct.Struct("<iI"), struct.Struct("<d"), struct.Struct("<Q")
 RAD = math.pi / 180.0
-
-
-def default_layout_file():
-    from ament_index_python.packages import get_package_share_directory
-
-    return str(pathlib.Path(get_package_share_directory("imu_bridge"), "config", "layouts", "scc4.yaml"))
 
 
 def _split(seconds):
@@ -116,7 +110,7 @@ class ImuBridge(Node):
         spec = [
             ("port", "/dev/ttyUSB0", "serial port of the sensor unit (device or stable symlink)", {}),
             ("baud", 921600, "serial baud rate", {"integer_range": ints(1200, 12_000_000)}),
-            ("layout_file", "", "layout YAML of the frames; empty: the installed config/layouts/scc4.yaml", {}),
+            ("layout_file", "", "layout YAML of the frames; empty: the installed share/autocal_core/layouts/scc4.yaml", {}),
             ("calibration_file", "", "calibration YAML of calib_solver; empty: no calibrated imu/<imu>/data", {}),
             ("frame_id_prefix", "", "prepended to every frame_id of the layout's IMUs", {}),
             ("rate_hz", 0.0, "the unit's frame rate for the time stamps' first guess; 0: the layout's rate_hz",
@@ -317,11 +311,11 @@ class ImuBridge(Node):
             if calibrated is not None:
                 g_cal = None
                 if gyro is not None:
-                    g_cal = cal[imu.gyro].apply(*gyro)
+                    g_cal = cal[imu.gyro].apply_xyz(*gyro)
                     if axes and imu.gyro == switch.low and switch.high in cal:
                         g_cal = RangeSwitch.merge(
-                            g_cal, cal[switch.high].apply(values[hi[0]], values[hi[1]], values[hi[2]]), axes)
-                calibrated.publish(stamp, cal[imu.accel].apply(*accel), g_cal)
+                            g_cal, cal[switch.high].apply_xyz(values[hi[0]], values[hi[1]], values[hi[2]]), axes)
+                calibrated.publish(stamp, cal[imu.accel].apply_xyz(*accel), g_cal)
         if self.temperature_streams and frame.counter % self.temperature_decimation == 0:
             for index, publisher, data, stamp_at, value_at in self.temperature_streams:
                 buf = bytearray(data)

@@ -10,9 +10,9 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from imu_bridge.decoder import FrameDecoder, encode_frame, encode_frames
-from imu_bridge.layout import SYNC, load_layout, parse_layout
+from autocal_core.layout import SYNC, load_layout, parse_layout
 
-LAYOUTS = pathlib.Path(__file__).resolve().parents[1] / "config" / "layouts"
+LAYOUTS = pathlib.Path(__file__).resolve().parents[2] / "autocal_core" / "layouts"
 SCC4 = load_layout(LAYOUTS / "scc4.yaml")
 SIX = load_layout(LAYOUTS / "six_dof.yaml")
 # An odd-length ID: fields are not 4-byte aligned in the buffer.

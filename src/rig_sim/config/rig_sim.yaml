@@ -5,7 +5,7 @@ rig_sim:
   ros__parameters:
     table_link: /tmp/autocal_sim/table         # the ESP301's pty, as a stable symlink
     imu_link: /tmp/autocal_sim/imu             # the sensor unit's pty
-    layout_file: ""                            # empty: imu_bridge's config/layouts/scc4.yaml
+    layout_file: ""                            # empty: autocal_core's layouts/scc4.yaml
     error_model_file: ""                       # empty: rig_sim's config/error_model_<layout>.yaml
     truth_file: /tmp/autocal_sim/truth.yaml
     seed: 0

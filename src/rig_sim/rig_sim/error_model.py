@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import yaml
-from imu_bridge.layout import mapping_problem
+from autocal_core.yamlfile import mapping_problem
 
 FORMAT = "autocal-error-model/1"
 KINDS = ("accel", "gyro")

@@ -11,7 +11,8 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from rig_sim.esp301 import FAULT_MODES, Esp301Config
-from rig_sim.rig import RigOptions, SimulatedRig, default_layout_file
+from autocal_core.layout import default_layout_file
+from rig_sim.rig import RigOptions, SimulatedRig
 from rig_sim.sensor_unit import FAULT_KINDS, LinkFaults
 
 LINK_FAULT_PARAMETERS = {f"fault_{kind}": kind for kind in FAULT_KINDS}

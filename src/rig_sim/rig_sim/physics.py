@@ -1,13 +1,13 @@
 """The true inputs of the sensor unit on the table, vectorised over blocks of samples (../shared/spec/KINEMATICS.md).
 
-Same convention as calib_solver.kinematics (R_TS = Rx(theta_OA) Rz(theta_IA) R_mount), written
+Same convention as autocal_core.kinematics (R_TS = Rx(theta_OA) Rz(theta_IA) R_mount), written
 for arrays of angles so a block of internal samples costs a few numpy calls; the tests check
-it against calib_solver.kinematics sample by sample.
+it against autocal_core.kinematics sample by sample.
 """
 
 import numpy as np
 
-from calib_solver.kinematics import earth_rate_table
+from autocal_core.kinematics import earth_rate_table
 
 G0 = 9.80665  # m/s^2 per g
 

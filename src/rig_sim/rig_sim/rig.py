@@ -15,6 +15,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from autocal_core.layout import default_layout_file, load_layout
 from rig_sim.error_model import ErrorModelError, load_error_model
 from rig_sim.esp301 import Esp301Config, Esp301Emulator
 from rig_sim.sensor_unit import LinkFaults, SensorUnit, SensorUnitEmulator
@@ -36,10 +37,6 @@ def _share(package, *parts):
         if path.exists():
             return path
     return pathlib.Path(package, *parts)
-
-
-def default_layout_file():
-    return _share("imu_bridge", "config", "layouts", "scc4.yaml")
 
 
 def default_error_model_file(layout_file):
@@ -81,7 +78,6 @@ class SimulatedRig:
     """Both emulators on one clock, started and stopped together."""
 
     def __init__(self, options=None):
-        from imu_bridge.layout import load_layout
 
         self.options = options or RigOptions()
         opts = self.options

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 import yaml
 
-from calib_solver import calibration as calmod
-from calib_solver.calibration import Calibration, CalibrationError, TriadCalibration
+from autocal_core import calibration as calmod
+from autocal_core.calibration import Calibration, CalibrationError, TriadCalibration
 
 
 def _calibration():

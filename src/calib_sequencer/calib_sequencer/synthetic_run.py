@@ -14,10 +14,10 @@ import pathlib
 import numpy as np
 import yaml
 
-from . import kinematics
-from .estimator import window_mean
-from .observations import Observation
-from .synthetic import GYRO_TURNS, SIX_POSES, Sensor
+from autocal_core import kinematics
+from calib_solver.estimator import window_mean
+from calib_solver.observations import Observation
+from calib_solver.synthetic import GYRO_TURNS, SIX_POSES, Sensor
 
 RAW_FRAME_TYPE = "calib_interfaces/msg/RawFrame"
 STEP_EVENT_TYPE = "calib_interfaces/msg/StepEvent"

@@ -5,11 +5,11 @@ import pathlib
 import numpy as np
 import pytest
 
-from imu_bridge.calibration import CalibrationError, CalibrationMismatch, load_corrections
-from imu_bridge.layout import load_layout
+from imu_bridge.corrections import CalibrationError, CalibrationMismatch, load_corrections
+from autocal_core.layout import load_layout
 from imu_bridge.range_switch import RangeSwitch
 
-SCC4 = load_layout(pathlib.Path(__file__).resolve().parents[1] / "config" / "layouts" / "scc4.yaml")
+SCC4 = load_layout(pathlib.Path(__file__).resolve().parents[2] / "autocal_core" / "layouts" / "scc4.yaml")
 
 CALIBRATION = """\
 format: autocal-calibration/1
@@ -43,10 +43,10 @@ def test_applies_each_triads_matrix(tmp_path):
     assert set(corrections) == {"acc1", "gyro_lo"}
     raw = np.array([0.1, -0.2, 0.98])
     m = np.array([[1.01, 0.002, -0.001, 0.01], [0.0, 0.99, 0.003, -0.02], [0.001, 0.0, 1.0, 0.005]])
-    assert corrections["acc1"].apply(*raw) == pytest.approx(m @ np.append(raw, 1.0), abs=1e-15)
+    assert corrections["acc1"].apply_xyz(*raw) == pytest.approx(m @ np.append(raw, 1.0), abs=1e-15)
     assert corrections["acc1"].rms_residual == (0.001, 0.002, 0.003)
     assert corrections["gyro_lo"].rms_residual is None
-    assert corrections["gyro_lo"].apply(10.0, 20.0, -5.0) == pytest.approx((10.5, 20.15, -4.8))
+    assert corrections["gyro_lo"].apply_xyz(10.0, 20.0, -5.0) == pytest.approx((10.5, 20.15, -4.8))
 
 
 def test_a_triad_not_in_the_layout_is_refused(tmp_path):

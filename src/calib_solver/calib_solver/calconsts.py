@@ -6,7 +6,7 @@ import pathlib
 
 import numpy as np
 
-from .calibration import Calibration, CalibrationError
+from autocal_core.calibration import Calibration, CalibrationError
 
 HEADER_NAME = "calConsts.h"
 SOURCE_NAME = "calConsts.c"

@@ -6,8 +6,8 @@ import subprocess
 import numpy as np
 import pytest
 
-from calib_solver import constants
-from calib_solver.calibration import Calibration, CalibrationError, TriadCalibration
+from calib_solver import calconsts as constants
+from autocal_core.calibration import Calibration, CalibrationError, TriadCalibration
 
 CONTRACT_HEADER = """#ifndef CAL_CONSTS_H
 #define CAL_CONSTS_H

@@ -6,7 +6,7 @@ import re
 import types
 from dataclasses import dataclass
 
-import yaml
+from autocal_core.yamlfile import InputError, mapping_problem, parse_yaml, read_text
 
 SYNC = b"\xff" * 8
 KINDS = ("accel", "gyro", "temp", "other")
@@ -101,57 +101,32 @@ class Layout:
         return {f.index: f.sensor if per_sensor[f.sensor] == 1 else f"{f.sensor}_{f.axis}" for f in temps}
 
 
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """A safe YAML loader that refuses a key given twice (PyYAML would silently keep the last)."""
-
-
-def _construct_mapping(loader, node, deep=False):
-    seen = set()
-    for key_node, _ in node.value:
-        key = loader.construct_object(key_node, deep=deep)
-        if key in seen:
-            raise yaml.constructor.ConstructorError(
-                None, None, f"duplicate key {key!r}", key_node.start_mark)
-        seen.add(key)
-    return yaml.SafeLoader.construct_mapping(loader, node, deep)
-
-
-_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+def default_layout_file():
+    """The reference unit's layout (layouts/scc4.yaml): the installed copy, else the source tree's."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        return pathlib.Path(get_package_share_directory("autocal_core"), "layouts", "scc4.yaml")
+    except (ImportError, LookupError):
+        return pathlib.Path(__file__).resolve().parents[1] / "layouts" / "scc4.yaml"
 
 
 def load_layout(path):
     """Reads and validates a layout file; raises LayoutError naming the file, the entry and the reason."""
     path = pathlib.Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise LayoutError(path, "(file)", f"cannot read: {exc}") from None
+        text = read_text(path, "layout file")
+    except InputError as exc:
+        raise LayoutError(path, "(file)", exc.reason) from None
     return parse_layout(text, path)
 
 
 def parse_layout(text, path="<string>"):
     """Validates a layout given as YAML text; path only names it in errors."""
     try:
-        data = yaml.load(text, Loader=_UniqueKeyLoader)
-    except yaml.YAMLError as exc:
-        raise LayoutError(path, "(file)", f"not valid YAML: {exc}") from None
+        data = parse_yaml(text, str(path))
+    except InputError as exc:
+        raise LayoutError(path, "(file)", exc.reason) from None
     return _Validator(path).layout(data, text)
-
-
-def mapping_problem(value, allowed, required=()):
-    """Why a YAML entry is not a mapping with only the allowed keys and all the required ones (None: it is).
-
-    Shared by the project's YAML validators (layouts here, the simulator's error models).
-    """
-    if not isinstance(value, dict):
-        return f"must be a mapping, got {type(value).__name__}"
-    unknown = sorted(str(k) for k in value if k not in allowed)
-    if unknown:
-        return f"unknown key(s) {', '.join(unknown)}; allowed: {', '.join(sorted(allowed))}"
-    missing = [k for k in required if k not in value]
-    if missing:
-        return f"missing key(s) {', '.join(missing)}"
-    return None
 
 
 class _Validator:

@@ -5,9 +5,9 @@ import pathlib
 import pytest
 import yaml
 
-from imu_bridge.layout import LayoutError, load_layout, parse_layout
+from autocal_core.layout import LayoutError, load_layout, parse_layout
 
-LAYOUTS = pathlib.Path(__file__).resolve().parents[1] / "config" / "layouts"
+LAYOUTS = pathlib.Path(__file__).resolve().parents[1] / "layouts"
 
 
 def test_scc4_is_the_reference_unit():

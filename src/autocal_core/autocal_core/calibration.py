@@ -17,6 +17,8 @@ from typing import Optional
 import numpy as np
 import yaml
 
+from autocal_core.yamlfile import InputError, read_text
+
 FORMAT = "autocal-calibration/1"
 KINDS = {"accel": "g", "gyro": "deg/s"}
 
@@ -35,6 +37,7 @@ class TriadCalibration:
     g_sensitivity: Optional[np.ndarray] = None   # 3x3, deg/s per g (gyro only)
     temperature: Optional[dict] = None           # {reference: degC, coefficient: [3] per degC}
     fit: dict = dataclasses.field(default_factory=dict)  # parameters, sigmas, residuals, flags
+    _rows: Optional[tuple] = dataclasses.field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self):
         if self.kind not in KINDS:
@@ -54,6 +57,24 @@ class TriadCalibration:
             dt = np.asarray(temperature, dtype=float) - self.temperature["reference"]
             out = out + np.multiply.outer(dt, np.asarray(self.temperature["coefficient"]))
         return out
+
+    def apply_xyz(self, x, y, z):
+        """True (x, y, z) of one sample from plain floats: the bridge's path, cheaper than numpy per sample.
+
+        Applies the matrix only (the optional terms need the true force or a temperature).
+        """
+        if self._rows is None or self._rows[0] is not self.matrix:
+            self._rows = (self.matrix, self.matrix[:, :3].tolist(), self.matrix[:, 3].tolist())
+        _, ((a, b, c), (d, e, f), (g, h, i)), (bx, by, bz) = self._rows
+        return (a * x + b * y + c * z + bx,
+                d * x + e * y + f * z + by,
+                g * x + h * y + i * z + bz)
+
+    @property
+    def rms_residual(self):
+        """The fit's RMS residual per axis (three floats), or None when the file has none."""
+        rms = self.fit.get("rms_residual")
+        return None if rms is None else tuple(float(r) for r in rms)
 
     @property
     def flags(self):
@@ -176,6 +197,10 @@ def loads(text, source="<calibration>"):
     try:
         data = yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
     except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" (line {mark.line + 1})" if mark is not None else ""
+        raise CalibrationError(f"{source}: not YAML{where}: {getattr(exc, 'problem', None) or exc}") from None
+    except (ValueError, OverflowError, RecursionError) as exc:
         raise CalibrationError(f"{source}: not YAML: {exc}") from None
     if not isinstance(data, dict):
         raise CalibrationError(f"{source}: expected a mapping at the top")
@@ -224,7 +249,7 @@ def load(path):
     """Reads and validates a calibration file."""
     path = pathlib.Path(path)
     try:
-        text = path.read_text()
-    except OSError as exc:
-        raise CalibrationError(f"{path}: cannot read: {exc.strerror}") from None
+        text = read_text(path, "calibration file")
+    except InputError as exc:
+        raise CalibrationError(str(exc)) from None
     return loads(text, source=str(path))

@@ -1,0 +1,36 @@
+"""Installs the autocal_core package the ament_python way."""
+
+import pathlib
+
+from setuptools import find_packages, setup
+
+PACKAGE = "autocal_core"
+
+
+def data_tree(folder):
+    """Every file below a folder, installed under share/<package>/ at the same place."""
+    here = pathlib.Path(__file__).parent
+    files = {}
+    for path in sorted((here / folder).rglob("*")):
+        if path.is_file():
+            rel = path.relative_to(here)
+            files.setdefault(str(pathlib.Path("share", PACKAGE, rel.parent)), []).append(str(rel))
+    return list(files.items())
+
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        *data_tree("layouts"),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="autocal developers",
+    maintainer_email="autocal@example.invalid",
+    description="What every autocal package shares, free of ROS.",
+    license="MIT",
+)
