@@ -37,12 +37,12 @@ def _params(args):
 
 
 def _layout_path(args, params):
+    from autocal_core.layout import LayoutError, default_layout_file, load_layout
     if getattr(args, "layout", None):
         path = pathlib.Path(args.layout)
     else:
         configured = params.get("imu_bridge", {}).get("layout_file") or ""
         path = pathlib.Path(configured) if configured else default_layout_file()
-    from autocal_core.layout import LayoutError, default_layout_file, load_layout
     try:
         load_layout(path)
     except LayoutError as exc:
