@@ -15,9 +15,12 @@ import time
 
 import numpy as np
 
-from calib_solver import outputs, recalibrate, synthetic_run
+from calib_solver import outputs, recalibrate
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+import synthetic_run  # noqa: E402  (the tests' synthetic run writer)
+
 LAYOUT = ROOT / "src" / "imu_bridge" / "config" / "layouts" / "scc4.yaml"
 
 

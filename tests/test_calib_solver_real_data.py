@@ -14,7 +14,8 @@ import pytest
 from calib_solver.estimator import SolveOptions, solve
 from calib_solver.sections import observations_from_sections
 
-DATA = pathlib.Path(__file__).resolve().parents[2] / "shared" / "data" / "imucal"
+# A copy of imucal's example data (MIT), kept in the repository: see data/imucal/PROVENANCE.md.
+DATA = pathlib.Path(__file__).resolve().parent / "data" / "imucal"
 STATIC = ("x_p", "x_a", "y_p", "y_a", "z_p", "z_a")
 TURNS = ("x_rot", "y_rot", "z_rot")
 G = 9.80665
@@ -95,7 +96,7 @@ def test_scale_and_misalignment_agree_with_imucal_ferraris(session):
         regions, rate, from_acc_unit="a.u.", from_gyr_unit="a.u.")
     theirs = np.linalg.inv(info.R_a) @ np.linalg.inv(info.K_a)   # true = theirs @ (raw - b_a)
     ours = solve(obs).triads["acc"]
-    # ESTIMATION.md: the scale/misalignment block agrees, the bias column differs (2 vs 6 poses).
+    # docs/estimation.md: the scale/misalignment block agrees, the bias column differs (2 vs 6 poses).
     assert np.abs(ours.matrix[:, :3] @ np.linalg.inv(theirs) - np.eye(3)).max() < 2e-3
     our_bias = -np.linalg.inv(ours.matrix[:, :3]) @ ours.matrix[:, 3]
     scale = np.abs(np.diag(np.linalg.inv(theirs))).mean()

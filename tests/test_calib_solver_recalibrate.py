@@ -8,8 +8,10 @@ import pytest
 import yaml
 
 from calib_sequencer import replay
-from calib_solver import calibration, observations, outputs, recalibrate, synthetic_run
+from calib_solver import calibration, observations, outputs, recalibrate
 from calib_solver.recalibrate import RecalibrationError
+
+import synthetic_run
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 LAYOUT = ROOT / "src" / "imu_bridge" / "config" / "layouts" / "scc4.yaml"

@@ -8,6 +8,7 @@
   <license>MIT</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>calib_interfaces</exec_depend>
   <exec_depend>imu_bridge</exec_depend>
   <exec_depend>rotary_table</exec_depend>

@@ -1,5 +1,8 @@
 """A synthetic recorded run in the sequencer's layout (run directory, rosbag2/MCAP bag), for tests and benchmarks.
 
+It lives beside the tests, not in calib_solver: it writes with calib_sequencer's recorder, and
+calib_sequencer depends on calib_solver, so a package holding it would close a dependency cycle.
+
 Frames come from a known sensor per triad with correlated noise; the bag is written with the
 sequencer's own recorder (calib_sequencer.recorder) and the step events carry the documented
 window specs, so recalibration meets exactly what a real run leaves.
@@ -14,10 +17,10 @@ import pathlib
 import numpy as np
 import yaml
 
-from . import kinematics
-from .estimator import window_mean
-from .observations import Observation
-from .synthetic import GYRO_TURNS, SIX_POSES, Sensor
+from calib_solver import kinematics
+from calib_solver.estimator import window_mean
+from calib_solver.observations import Observation
+from calib_solver.synthetic import GYRO_TURNS, SIX_POSES, Sensor
 
 RAW_FRAME_TYPE = "calib_interfaces/msg/RawFrame"
 STEP_EVENT_TYPE = "calib_interfaces/msg/StepEvent"
