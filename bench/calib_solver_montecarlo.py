@@ -1,4 +1,4 @@
-"""Benchmark: estimator efficiency against the Cramer-Rao bounds and 2-sigma coverage (ESTIMATION.md).
+"""Benchmark: estimator efficiency against the Cramer-Rao bounds and 2-sigma coverage (docs/estimation.md).
 
 Monte Carlo of six-position calibrations with white noise: an accelerometer (six poses, 1 g)
 and a gyro (twelve paired turns at 10 deg/s). Efficiency = CRB^2 / MSE per parameter class
@@ -7,7 +7,7 @@ linear model's bound at the truth. Coverage = share of runs with the truth withi
 sigma. Two noise cases: sem given exactly (white noise on each average) and sem estimated by
 `average_window` from the raw samples of each window (250 white samples), and the same with
 correlated samples (AR(1), phi = 0.65: sigma/sqrt(N) under-states the spread 2.2x, as
-SENSOR-AND-FIRMWARE.md finds after the board's 5 Hz filter and decimation).
+docs/sensor-unit.md says after the board's 5 Hz filter and decimation).
 Usage: bench/calib_solver_montecarlo.py [--runs 1000] [--seed 1]
 """
 

@@ -3,7 +3,7 @@
 Each run simulates one Ferraris session of a 6-DOF sensor with white noise: six static poses
 (raw samples at 100 Hz) and three turns of 360 deg. imucal (PyPI) computes K_a, R_a, b_a from
 them; we solve the same windows (six accel observations). The accelerometer bias of Ferraris
-uses the two poses of each axis, ours all six (ESTIMATION.md: sigma/sqrt(2) vs sigma/sqrt(6)):
+uses the two poses of each axis, ours all six (docs/estimation.md: sigma/sqrt(2) vs sigma/sqrt(6)):
 printed is the ratio of RMS bias errors, and the same for the scale/misalignment block, which
 should agree. Usage: bench/calib_solver_vs_imucal.py [--runs 300] [--seed 2]
 """

@@ -1,4 +1,4 @@
-/* Butterworth low-pass: K = tan(pi fc / fs), coefficients as in SENSOR-AND-FIRMWARE.md. */
+/* Butterworth low-pass: K = tan(pi fc / fs), coefficients as in docs/sensor-unit.md. */
 #include "fw/lpf2.h"
 
 #include <math.h>

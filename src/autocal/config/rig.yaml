@@ -2,7 +2,7 @@
 # alone with it:  ros2 run <pkg> <pkg> --ros-args --params-file rig.yaml
 # `autocal calibrate` adds the serial ports on top (--sim: the simulator's links).
 # Every parameter of a node, with its range, is in src/<pkg>/config/<pkg>.yaml; this file
-# holds what a rig's operator sets. The table limits are SYSTEM.md section 3's defaults.
+# holds what a rig's operator sets. The table limits are the defaults of docs/system.md ("The rig").
 rig_sim:
   ros__parameters:
     layout_file: ""            # empty: imu_bridge's config/layouts/scc4.yaml

@@ -4,7 +4,7 @@ Two methods over the same observations:
 
 - `sensor_model` (default): weighted least squares of the sensor model raw = S true + bias
   (+ G f + k (T - T0)) per raw axis, the noise being on the raw averages (weights 1/sem^2).
-  This is the linear-Gaussian model of ESTIMATION.md, so it attains its Cramer-Rao bounds;
+  This is the linear-Gaussian model of docs/estimation.md, so it attains its Cramer-Rao bounds;
   M = [S^-1, -S^-1 bias] follows by inversion.
 - `correction`: the source's M = A U~^T (U~ U~^T)^-1, solved as least squares of the true
   values on the raw readings. To first order in the noise it gives the same M.
@@ -47,7 +47,7 @@ class SolveOptions:
     g_sensitivity: bool = False      # fit the gyro's sensitivity to specific force
     temperature: bool = False        # fit a linear temperature term of bias
     outlier_sigma: float = 5.0       # flag an observation beyond this many sigma
-    mount: Optional[tuple] = None    # R_mount of KINEMATICS.md (3x3 rows), for Earth rate and force from poses
+    mount: Optional[tuple] = None    # R_mount of docs/kinematics.md (3x3 rows), for Earth rate and force from poses
 
     @classmethod
     def from_mapping(cls, mapping, source="options"):

@@ -1,4 +1,4 @@
-"""The rig's kinematic convention (../shared/spec/KINEMATICS.md), written once for every package.
+"""The rig's kinematic convention (docs/kinematics.md), written once for every package.
 
 Table frame T: z up, x along the outer axis. R_TS = Rx(theta_OA) Rz(theta_IA) R_mount.
 Angles in degrees, rates in deg/s, specific force in g.

@@ -11,7 +11,7 @@ from . import kinematics
 from .estimator import window_mean
 from .observations import Observation
 
-# KINEMATICS.md: the six poses, each putting one sensor axis up.
+# docs/kinematics.md: the six poses, each putting one sensor axis up.
 SIX_POSES = ((0, 0), (0, 180), (0, 90), (0, -90), (90, 90), (-90, 90))
 # Rotations that turn each sensor axis both ways with the axis both up and down, so Earth rate
 # cancels: (pose_ia, pose_oa, speed_ia sign, speed_oa sign).

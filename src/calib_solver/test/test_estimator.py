@@ -116,7 +116,7 @@ def test_temperature_term_of_bias_is_recovered():
 
 
 def test_uncertainties_of_six_positions_are_the_cramer_rao_bounds():
-    # ESTIMATION.md: sigma_b = sigma / sqrt(6); scale and misalignment sigma / (sqrt(2) g).
+    # docs/estimation.md: sigma_b = sigma / sqrt(6); scale and misalignment sigma / (sqrt(2) g).
     rng = np.random.default_rng(7)
     sigma = 2e-4
     obs = syn.accel_observations(syn.Sensor.random(rng, scale_error=0, misalignment=0, bias=0), rng, sigma)

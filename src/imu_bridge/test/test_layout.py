@@ -18,7 +18,7 @@ def test_scc4_is_the_reference_unit():
     assert layout.header_length == 16
     assert len(layout.fields) == 26
     assert [f.index for f in layout.fields] == list(range(26))
-    # bytes 16..55 gyro block, 56..119 four accel blocks (SYSTEM.md section 4)
+    # bytes 16..55 gyro block, 56..119 four accel blocks (docs/sensor-unit.md)
     assert layout.fields[0].name == "gyro1.rate" and layout.fields[9].name == "reserved.r2"
     assert layout.fields[10].name == "acc1.temp" and layout.fields[25].name == "acc4.z"
     assert all(f.log for f in layout.fields)  # reserved.r1 carries the firmware's status word

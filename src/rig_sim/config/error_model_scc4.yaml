@@ -5,17 +5,17 @@
 # N(0, draw.<kind>.<parameter>); units: g and deg/s, scale and scale_tc relative, angles in rad.
 format: autocal-error-model/1
 layout: SCC4                      # the layout's frame_id, checked at load
-firmware:                         # the BeagleBone's chain (SYSTEM.md section 4)
+firmware:                         # the BeagleBone's chain (docs/sensor-unit.md)
   internal_rate_hz: 500
   decimation: 10                  # averaging 10 samples: 50 Hz frames
-  filter_cutoff_hz: 5.0           # 2nd-order Butterworth, well below 25 Hz (SENSOR-AND-FIRMWARE.md)
+  filter_cutoff_hz: 5.0           # 2nd-order Butterworth, well below 25 Hz (docs/sensor-unit.md)
 temperature:                      # the unit's temperature since start (no thermal chamber: constant)
   start_c: 25.0
   reference_c: 25.0               # bias and scale are the drawn values at this temperature
   drift_c_per_h: 0.0
   amplitude_c: 0.0
   period_s: 600.0
-models:                           # datasheet figures: SYSTEM.md section 4, LSB from SENSOR-AND-FIRMWARE.md
+models:                           # datasheet figures and LSB: docs/sensor-unit.md
   SCC1300-D02:
     accel: {range: 2.0, counts_per_unit: 1800, noise_rms: 0.003}   # g, LSB/g, g RMS per sample
     gyro: {range: 100.0, counts_per_unit: 50, noise_rms: 0.06}     # deg/s, LSB/(deg/s), deg/s RMS

@@ -18,7 +18,7 @@ API (stable; the rotary_table tests code against it)::
     emu.errors()              # copy of the error FIFO [(code, text), ...] without popping it
     emu.stop()
 
-Protocol (../shared/spec/ESP301.md): CR-terminated lines (LF ignored), `;`-separated commands,
+Protocol (docs/esp301.md): CR-terminated lines (LF ignored), `;`-separated commands,
 case and spaces ignored, `[axis]MN[param][,param]`; setters are silent, a query answers one
 CR LF line; axis 0 = all axes. Bad commands and bad queries get silence plus an error in the
 10-deep FIFO (`TE?`, `TB?`; when full, newer errors are dropped). Axis errors are

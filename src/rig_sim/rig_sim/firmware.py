@@ -7,7 +7,7 @@ from scipy.signal import lfilter, lfilter_zi
 
 
 def butterworth2(cutoff_hz, rate_hz):
-    """(b, a) of the bilinear-transform 2nd-order Butterworth of SENSOR-AND-FIRMWARE.md."""
+    """(b, a) of the bilinear-transform 2nd-order Butterworth of docs/sensor-unit.md."""
     k = math.tan(math.pi * cutoff_hz / rate_hz)
     n = 1.0 / (1.0 + math.sqrt(2.0) * k + k * k)
     b0 = k * k * n

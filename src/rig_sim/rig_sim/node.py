@@ -40,7 +40,7 @@ class RigSimNode(Node):
         self._declare("heading_deg", 0.0, "azimuth of the table's x (outer axis), clockwise from north",
                       float_range=(-360, 360))
         self._declare("mount", [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-                      "R_mount, row-major 3x3: sensor axes in platter axes (KINEMATICS.md)")
+                      "R_mount, row-major 3x3: sensor axes in platter axes (docs/kinematics.md)")
         self._declare("lever_arm_m", [0.0, 0.0, 0.0], "unit's offset from the axes' intersection, m, "
                                                       "added to every sensor's (centripetal acceleration)")
         self._declare("inner_axis", 1, "ESP301 axis of the inner axis", integer_range=(1, 3))

@@ -1,4 +1,4 @@
-"""The true inputs of the sensor unit on the table, vectorised over blocks of samples (../shared/spec/KINEMATICS.md).
+"""The true inputs of the sensor unit on the table, vectorised over blocks of samples (docs/kinematics.md).
 
 Same convention as calib_solver.kinematics (R_TS = Rx(theta_OA) Rz(theta_IA) R_mount), written
 for arrays of angles so a block of internal samples costs a few numpy calls; the tests check

@@ -16,7 +16,7 @@ typedef struct {
 
 typedef enum { SCC_D02 = 0, SCC_D04 = 1 } scc_variant_t;
 
-/* Gyro registers and bits (SENSOR-AND-FIRMWARE.md, Murata's TN92 demo). */
+/* Gyro registers and bits (docs/sensor-unit.md, Murata's TN92 demo). */
 #define SCC_GYRO_RATE 0x00u
 #define SCC_GYRO_IC_ID 0x07u
 #define SCC_GYRO_STATUS 0x08u
