@@ -1,5 +1,8 @@
 """A synthetic recorded run in the sequencer's layout (run directory, rosbag2/MCAP bag), for tests and benchmarks.
 
+It lives in the sequencer, not in calib_solver: it writes with the sequencer's own recorder, and the
+sequencer depends on the solver (never the other way round).
+
 Frames come from a known sensor per triad with correlated noise; the bag is written with the
 sequencer's own recorder (calib_sequencer.recorder) and the step events carry the documented
 window specs, so recalibration meets exactly what a real run leaves.
