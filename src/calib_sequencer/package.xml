@@ -18,13 +18,13 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>calib_interfaces</exec_depend>
   <exec_depend>calib_solver</exec_depend>
-  <exec_depend>imu_bridge</exec_depend>
   <exec_depend>rotary_table</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-mcap-pip</exec_depend>
   <exec_depend>python3-mcap-ros2-support-pip</exec_depend>
 
+  <exec_depend>builtin_interfaces</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>python3-rosbags-pip</test_depend>
