@@ -1,5 +1,7 @@
 """The whole-graph runner: starts the rig's node executables as `ros2 run` would and ends them."""
 
+import ctypes
+import ctypes.util
 import os
 import pathlib
 import signal
@@ -14,6 +16,25 @@ NODES = ("rig_sim", "imu_bridge", "rotary_table", "calib_solver", "calib_sequenc
 
 class GraphError(RuntimeError):
     """A node could not be started or ended while starting."""
+
+
+# Linux prctl(2): the signal a process gets when the thread that started it ends.
+_PR_SET_PDEATHSIG = 1
+_LIBC = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+
+
+def _dies_with(parent_pid):
+    """A preexec_fn: the child gets SIGTERM when its parent ends in any way, SIGKILL included.
+
+    SIGTERM, not SIGKILL, so each node shuts down as on Ctrl-C (the table node sends AB first).
+    The signal survives the exec of the node's executable. A parent that died between fork and
+    prctl is caught by the getppid check. Only async-signal-safe calls here (the parent may have threads).
+    """
+    def preexec():
+        _LIBC.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+        if os.getppid() != parent_pid:
+            os.kill(os.getpid(), signal.SIGTERM)
+    return preexec
 
 
 def dds_environment(domain_id=None):
@@ -51,7 +72,13 @@ def _ros_value(value):
 
 
 class Graph:
-    """Node processes of one rig; each gets the rig's parameter file and its own overrides."""
+    """Node processes of one rig; each gets the rig's parameter file and its own overrides.
+
+    No node outlives the command: each is started with a parent-death signal (SIGTERM), so a
+    `kill -9` of autocal still ends every node it started (within about a second) and stops the table.
+    Start nodes from the thread that lives as long as the graph (the main thread): the kernel sends
+    the signal when the starting thread ends.
+    """
 
     def __init__(self, params_file, log_dir, env):
         self.params_file = pathlib.Path(params_file)
@@ -68,7 +95,7 @@ class Graph:
         try:
             self.processes[package] = (subprocess.Popen(
                 command, env=self.env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                start_new_session=True), log)
+                start_new_session=True, preexec_fn=_dies_with(os.getpid())), log)
         except OSError as exc:
             log.close()
             raise GraphError(f"cannot start {package}: {exc}") from exc

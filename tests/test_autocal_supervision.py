@@ -1,0 +1,103 @@
+"""No node outlives the autocal command: SIGKILL of `autocal calibrate` mid-rotation ends every node it
+started within 2 s, and the table node stops the table (AB) on its way out.
+
+The rig here is the test's own (both emulators in this process, as the hardware would be), so the
+emulator's wire is read after every node has gone and nothing but the test can hide the AB.
+"""
+
+import os
+import signal
+import subprocess
+import time
+
+from rig_sim.rig import RigOptions, SimulatedRig
+from rostest_support import ROOT, executable, ros_environment, wait_for
+
+SHORT = ROOT / "src" / "calib_sequencer" / "procedures" / "short.yaml"
+
+
+def _children(pid):
+    """Process ids whose parent is pid (from /proc)."""
+    found = []
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat") as handle:
+                fields = handle.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            found.append(int(entry))
+    return found
+
+
+def _alive(pid):
+    try:
+        with open(f"/proc/{pid}/stat") as handle:
+            return handle.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def _rotating(emu):
+    """True while an axis turns at a constant, non-zero rate (a ROTATE step, not a move)."""
+    for axis in (1, 2):
+        _, velocity, acceleration = emu.axis_motion(axis)
+        if abs(velocity) > 5.0 and abs(acceleration) < 1e-9:
+            return True
+    return False
+
+
+def test_sigkill_of_calibrate_mid_rotation_ends_every_node_and_stops_the_table(tmp_path):
+    rig = SimulatedRig(RigOptions(table_link=str(tmp_path / "table"), imu_link=str(tmp_path / "imu"), seed=4))
+    rig.start()
+    proc = None
+    nodes = []
+    try:
+        proc = subprocess.Popen(
+            [str(executable("autocal")), "calibrate", "--imu-port", rig.imu_path, "--table-port", rig.table_path,
+             "--procedure", str(SHORT), "--out", str(tmp_path / "runs")],
+            env=ros_environment(), cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            stdin=subprocess.DEVNULL, start_new_session=True)
+        wait_for(lambda: _rotating(rig.table) or proc.poll() is not None, 120, message="a ROTATE step on the table")
+        assert proc.poll() is None, f"autocal calibrate ended with {proc.returncode} before the first rotation"
+        nodes = _children(proc.pid)
+        assert len(nodes) == 4, f"expected the four nodes of a real rig as children, found {nodes}"
+        killed_at = time.monotonic()
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(10)
+        wait_for(lambda: not any(_alive(pid) for pid in nodes), 2.0,
+                 message=f"every node ({nodes}) to exit within 2 s of the SIGKILL")
+        gone_after = time.monotonic() - killed_at
+        aborts = [t for t, command in rig.table.commands if command == "AB" and t >= killed_at]
+        after = [command for t, command in rig.table.commands if t >= killed_at]
+        assert aborts, f"no AB on the controller's wire after the command was killed mid-rotation: {after}"
+        assert not _rotating(rig.table), "the table still turns"
+        print(f"nodes gone {gone_after:.2f} s after SIGKILL; AB {aborts[0] - killed_at:.2f} s after it")
+    finally:
+        if proc is not None and proc.poll() is None:
+            proc.kill()
+            proc.wait(10)
+        for pid in nodes:
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)
+        rig.stop()
+
+
+def test_a_node_started_by_hand_is_not_ended_by_the_death_of_another_process(tmp_path):
+    """The parent-death signal is the launcher's: a node started from a shell that ends keeps running."""
+    shell = subprocess.Popen(
+        ["bash", "-c", f"{executable('calib_solver')} --ros-args -r __node:=hand_solver & echo $!"],
+        env=ros_environment(), stdout=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL, start_new_session=True)
+    node = int(shell.stdout.readline())
+    try:
+        shell.wait(10)
+        assert _alive(node)
+        deadline = time.monotonic() + 2.0
+        wait_for(lambda: time.monotonic() > deadline or not _alive(node), 5, message="2 s to pass")
+        assert _alive(node), "a node started by hand ended with the shell that started it"
+    finally:
+        if _alive(node):
+            os.kill(node, signal.SIGTERM)
+            wait_for(lambda: not _alive(node), 10, message="the hand-started node to end")
