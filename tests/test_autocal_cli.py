@@ -94,3 +94,27 @@ def test_validate_uses_the_table_limits_of_the_rig_file(tmp_path):
     params.write_text(yaml.safe_dump(rig))
     done = autocal("validate", PROCEDURES / "six_position.yaml", "--params", params)
     assert_clean_error(done, "step 3: speed_ia = 10.0", "max speed 8 deg/s")
+
+
+def test_solve_takes_the_method(tmp_path):
+    from calib_solver.estimator import METHODS
+    from autocal.cli import METHOD_CHOICES
+    assert METHOD_CHOICES == METHODS
+    rng = np.random.default_rng(5)
+    sensor = synthetic.Sensor.random(rng)
+    csv = observations.write(tmp_path / "observations.csv",
+                             synthetic.accel_observations(sensor, rng, sigma=1e-5, triad="acc1"))
+    for method in METHODS:
+        done = autocal("solve", csv, "--method", method, "--out", tmp_path / method / "cal.yaml")
+        assert done.returncode == 0, done.stderr
+        cal = calibration_file.load(tmp_path / method / "cal.yaml")
+        assert cal.options["method"] == method and cal.triads["acc1"].fit["method"] == method
+        np.testing.assert_allclose(cal.triads["acc1"].matrix, sensor.correction(), atol=1e-3)
+    assert_clean_error(autocal("solve", csv, "--method", "magic"), "magic", "sensor_model")
+
+
+def test_autocal_is_on_the_path_after_sourcing_env_sh():
+    done = subprocess.run(["bash", "-c", f"source {ROOT / 'tools' / 'env.sh'} && command -v autocal && autocal --help"],
+                          capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.splitlines()[0].endswith("/autocal") and "calibrate" in done.stdout

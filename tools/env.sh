@@ -19,4 +19,6 @@ unset ROS_AUTOMATIC_DISCOVERY_RANGE ROS_STATIC_PEERS
 # A domain of this shell's own (1..100), unless the caller chose one.
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( ($$ % 100) + 1 ))}"
 export AUTOCAL_ROOT="$_autocal_root"
+# The autocal command itself (ros2 run would find it in the same place).
+export PATH="$_autocal_root/install/autocal/lib/autocal:$PATH"
 unset _autocal_root _autocal_u

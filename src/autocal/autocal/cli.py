@@ -7,6 +7,11 @@ import sys
 
 from autocal import commands
 
+# The solver's methods (calib_solver.estimator.METHODS), named here so --help needs no numpy.
+METHOD_CHOICES = ("sensor_model", "correction")
+METHOD_HELP = ("sensor_model: weighted least squares of the sensor model raw = S true + b (default); "
+               "correction: the source's least squares of the correction true = M [raw; 1]")
+
 
 def _parser():
     parser = argparse.ArgumentParser(
@@ -36,12 +41,14 @@ def _parser():
     solve = sub.add_parser("solve", help="the solver alone on an observation file")
     solve.add_argument("observations", metavar="OBSERVATIONS.csv")
     solve.add_argument("--out", metavar="FILE", help="calibration file to write (default: beside the CSV)")
+    solve.add_argument("--method", choices=METHOD_CHOICES, help=METHOD_HELP)
 
     recal = sub.add_parser("recalibrate", help="offline recalibration from a recorded run")
     recal.add_argument("run", metavar="RUN_OR_BAG")
     recal.add_argument("--out", metavar="DIR", help="directory for the new calibration (default: RUN/recalibrated)")
     recal.add_argument("--trim", type=float, metavar="S",
                        help="seconds dropped at each end of every averaging window")
+    recal.add_argument("--method", choices=METHOD_CHOICES, help=METHOD_HELP)
     recal.add_argument("--earth-rate", choices=("known", "pairing", "ignore"), help="how Earth rate is handled")
     recal.add_argument("--latitude", type=float, metavar="DEG")
     recal.add_argument("--heading", type=float, metavar="DEG")

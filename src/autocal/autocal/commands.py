@@ -280,7 +280,7 @@ def solve(args):
     if not path.is_file():
         raise UserError(f"{path}: no such observation file")
     try:
-        result = outputs.solve_file(path, args.out)
+        result = outputs.solve_file(path, args.out, {"method": args.method} if args.method else None)
     except (observations.ObservationError, SolveError) as exc:
         raise UserError(str(exc)) from None
     print(report.residual_table(result.calibration))
@@ -292,7 +292,7 @@ def recalibrate(args):
     from calib_solver import recalibrate as recal
     from calib_solver import report
     options = {name: value for name, value in (
-        ("trim", args.trim), ("earth_rate", args.earth_rate), ("latitude", args.latitude),
+        ("trim", args.trim), ("method", args.method), ("earth_rate", args.earth_rate), ("latitude", args.latitude),
         ("heading", args.heading), ("g_sensitivity", args.g_sensitivity or None),
         ("temperature", args.temperature or None)) if value is not None}
     run = pathlib.Path(args.run)

@@ -16,6 +16,7 @@ scatter), propagated to every derived parameter by the Jacobian.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from typing import Optional, Sequence
 
@@ -291,22 +292,56 @@ def _jacobian(function, theta, step=1e-7):
     return jac
 
 
-def _decompose(s, b):
-    """Bias, scale and misalignment of the sensor model raw = S true + b."""
+def nominal_axes(s):
+    """The module's nominal mounting: the signed permutation N closest to the rows of S (raw = S true + b).
+
+    Raw axis i reads true axis j with sign N[i, j] = +/-1. A module mounted at 90 deg has N != I;
+    its misalignment is what is left after N (a few mrad, not 1571 mrad). N may be a reflection
+    (a mirrored module). Piecewise constant in S, so the uncertainty's Jacobian does not see it.
+    """
+    direction = np.abs(np.asarray(s, dtype=float)) / np.linalg.norm(s, axis=1)[:, None]
+    best = max(itertools.permutations(range(3)), key=lambda perm: sum(direction[i, perm[i]] for i in range(3)))
+    nominal = np.zeros((3, 3), dtype=int)
+    for i, j in enumerate(best):
+        nominal[i, j] = 1 if s[i, j] >= 0 else -1
+    return nominal
+
+
+def _decompose(s, b, nominal=None):
+    """Bias, scale and misalignment of the sensor model raw = S true + b, relative to the nominal axes.
+
+    misalignment[i, j] (rad, zero diagonal): the angle by which raw axis i leans towards true axis
+    j of its nominal frame, from the rows of S N^T normalised.
+    """
     scale = np.linalg.norm(s, axis=1)
     direction = s / scale[:, None]
+    if nominal is not None:
+        direction = direction @ np.asarray(nominal, dtype=float).T
     misalignment = np.arcsin(np.clip(direction, -1, 1))
     np.fill_diagonal(misalignment, 0.0)
     return b, scale, misalignment
 
 
-def _derived(theta, p, e):
+def sensor_parameters(matrix, nominal=None):
+    """bias, scale, misalignment and the nominal axes of a correction matrix M (true = M [raw; 1]).
+
+    With nominal None, the nominal axes are those closest to M's sensor matrix; give the fit's to
+    compare two matrices (an estimate and the truth) in one frame.
+    """
+    matrix = np.asarray(matrix, dtype=float)
+    s = np.linalg.inv(matrix[:, :3])
+    nominal = nominal_axes(s) if nominal is None else np.asarray(nominal, dtype=int)
+    bias, scale, mis = _decompose(s, -s @ matrix[:, 3], nominal)
+    return bias, scale, mis, nominal
+
+
+def _derived(theta, p, e, nominal=None):
     """All reported quantities as one vector, from the sensor-model parameters (3 rows of p)."""
     beta = theta.reshape(3, p)
     s, b = beta[:, :3], beta[:, 3]
     c = np.linalg.inv(s)
     m = np.column_stack([c, -c @ b])
-    bias, scale, mis = _decompose(s, b)
+    bias, scale, mis = _decompose(s, b, nominal)
     extra_c = -c @ beta[:, 4:4 + e] if e else np.zeros((3, 0))
     return np.concatenate([m.ravel(), bias, scale, mis.ravel(), extra_c.ravel()])
 
@@ -386,9 +421,10 @@ def solve_triad(name, observations: Sequence[Observation], options: SolveOptions
                 cov_theta[i * p:(i + 1) * p, i * p:(i + 1) * p] *= factor
                 flags.append(f"sigma_scaled:axis {AXES[i]} x{math.sqrt(factor):.3g} (residuals exceed "
                              f"the observation noise, chi2/dof {factor:.3g})")
-    values = _derived(theta, p, e)
+    nominal = nominal_axes(theta.reshape(3, p)[:, :3])
+    values = _derived(theta, p, e, nominal)
     if np.all(np.isfinite(cov_theta)):
-        jac = _jacobian(lambda t: _derived(t, p, e), theta)
+        jac = _jacobian(lambda t: _derived(t, p, e, nominal), theta)
         sigmas = np.sqrt(np.maximum(np.diag(jac @ cov_theta @ jac.T), 0.0))
     else:
         sigmas = np.full(values.size, np.nan)
@@ -431,7 +467,7 @@ def solve_triad(name, observations: Sequence[Observation], options: SolveOptions
     fit = {
         "method": options.method, "weighted": weighted, "observations": n, "dof": 3 * dof,
         "bias": bias, "bias_sigma": bias_sig, "scale": scale, "scale_sigma": scale_sig,
-        "misalignment": mis.reshape(3, 3), "misalignment_sigma": mis_sig.reshape(3, 3),
+        "nominal_axes": nominal, "misalignment": mis.reshape(3, 3), "misalignment_sigma": mis_sig.reshape(3, 3),
         "matrix_sigma": m_sig.reshape(3, 4),
         "max_abs_residual": np.abs(residuals).max(axis=0), "rms_residual": np.sqrt(np.mean(residuals ** 2, axis=0)),
         "chi2": chi2, "residuals": entries, "flags": flags,

@@ -11,6 +11,8 @@ import numpy as np
 
 from autocal_core.calibration import Calibration
 
+from .estimator import sensor_parameters
+
 QUANTITIES = {"max_abs_residual": "largest absolute residual", "rms_residual": "RMS residual"}
 
 
@@ -126,9 +128,26 @@ def _vector_row(label, values, sigmas, unit, scale=1.0):
     return f"<tr><th>{html.escape(label)}</th>{cells}<td>{html.escape(unit)}</td></tr>"
 
 
+def nominal_axes_text(nominal):
+    """How a module's raw axes sit in the unit, in words: 'raw x = +y, raw y = -x, raw z = +z'."""
+    nominal = np.asarray(nominal, dtype=int)
+    if np.array_equal(nominal, np.eye(3, dtype=int)):
+        return "aligned with the unit's axes"
+    parts = []
+    for i in range(3):
+        j = int(np.flatnonzero(nominal[i])[0])
+        parts.append(f"raw {'xyz'[i]} = {'+' if nominal[i, j] > 0 else '-'}{'xyz'[j]}")
+    return ", ".join(parts)
+
+
 def _parameters_table(triad):
     fit = triad.fit
     rows = []
+    if "bias" in fit:
+        nominal = fit.get("nominal_axes")
+        nominal = sensor_parameters(triad.matrix)[3] if nominal is None else nominal
+        rows.append(f"<tr><th>nominal mounting</th><td colspan='4' style='text-align:left'>"
+                    f"{html.escape(nominal_axes_text(nominal))} (misalignment below is relative to it)</td></tr>")
     if "bias" in fit:
         rows.append(_vector_row("bias", _array(fit["bias"], 3), _array(fit.get("bias_sigma"), 3), triad.units))
         rows.append(_vector_row("scale", _array(fit["scale"], 3), _array(fit.get("scale_sigma"), 3), "raw per true"))
@@ -155,6 +174,19 @@ def _parameters_table(triad):
             f"<table class='matrix'>{matrix}</table>")
 
 
+def _cell(value):
+    """A value of the identity table: a mapping as a table of its own (options, source), else text."""
+    if isinstance(value, dict):
+        if not value:
+            return "-"
+        rows = "".join(f"<tr><th style='text-align:left'>{html.escape(str(k))}</th>"
+                       f"<td style='text-align:left'>{_cell(v)}</td></tr>" for k, v in value.items())
+        return f"<table>{rows}</table>"
+    if isinstance(value, (list, tuple)):
+        return html.escape(", ".join(str(v) for v in value)) or "-"
+    return html.escape("-" if value is None or value == "" else str(value))
+
+
 def html_report(calibration: Calibration) -> str:
     """A self-contained page: identity, residual tables, per-triad plots and parameters."""
     title = f"Calibration {calibration.unit or ''} {calibration.run or ''}".strip()
@@ -163,7 +195,7 @@ def html_report(calibration: Calibration) -> str:
              "td,th{border:1px solid #bbb;padding:3px 8px;text-align:right}th{background:#eee}"
              ".flag{color:#a00}</style></head><body>",
              f"<h1>{html.escape(title)}</h1>",
-             "<table>" + "".join(f"<tr><th>{html.escape(k)}</th><td style='text-align:left'>{html.escape(str(v))}</td></tr>"
+             "<table>" + "".join(f"<tr><th>{html.escape(k)}</th><td style='text-align:left'>{_cell(v)}</td></tr>"
                                  for k, v in (("unit", calibration.unit), ("run", calibration.run),
                                               ("created", calibration.created),
                                               ("procedure", calibration.procedure.get("name", "")),
@@ -194,26 +226,16 @@ def write_html(calibration: Calibration, path) -> pathlib.Path:
     return path
 
 
-def _sensor_parameters(matrix):
-    """bias, scale, misalignment of a correction matrix (the decomposition of the calibration file)."""
-    matrix = np.asarray(matrix, dtype=float)
-    s = np.linalg.inv(matrix[:, :3])
-    bias = -s @ matrix[:, 3]
-    scale = np.linalg.norm(s, axis=1)
-    mis = np.arcsin(np.clip(s / scale[:, None], -1, 1))
-    np.fill_diagonal(mis, 0.0)
-    return bias, scale, mis
-
-
 def truth_errors(triad, truth_matrix) -> list:
     """Each parameter of a fitted triad against the true correction matrix.
 
     A list of {parameter, estimate, truth, error, sigma, scale}: `scale` turns the values into
     the unit the parameter is shown in (mrad for misalignment).
     """
-    t_bias, t_scale, t_mis = _sensor_parameters(truth_matrix)
-    e_bias, e_scale, e_mis = _sensor_parameters(triad.matrix)
     fit = triad.fit
+    # Both in the fit's nominal frame (the one its misalignment and sigmas are given in).
+    e_bias, e_scale, e_mis, nominal = sensor_parameters(triad.matrix, fit.get("nominal_axes"))
+    t_bias, t_scale, t_mis, _ = sensor_parameters(truth_matrix, nominal)
     sig_b = _array(fit.get("bias_sigma"), 3)
     sig_s = _array(fit.get("scale_sigma"), 3)
     sig_m = _array(fit.get("misalignment_sigma"), (3, 3))
