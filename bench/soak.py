@@ -1,0 +1,178 @@
+"""Soak: consecutive short calibrations on the simulated rig with link and controller faults on.
+
+Each run of `autocal calibrate --sim --procedure short.yaml` must end one of two ways:
+  - success: exit 0 and the calibration within 3 sigma of the simulator's truth (at most 2 of the
+    72 parameters beyond 3 sigma, as chance allows: 0.2 expected; none beyond 4.5 sigma), or
+  - a clear failure: a non-zero exit with a one-line reason (no traceback) and the table at rest
+    at the end of the recording (when there is one);
+and in both cases no process of the run left behind and every file of the run directory readable
+(calibration, observations, the bag through the project's own reader).
+Prints one line per run and the counts.
+
+    source tools/env.sh && python bench/soak.py [--runs 20] [--keep]
+"""
+
+import argparse
+import os
+import pathlib
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+
+import yaml
+from ament_index_python.packages import get_package_prefix, get_package_share_directory
+
+from autocal_core import calibration as calibration_file
+from calib_solver import observations
+from calib_solver.report import truth_errors
+
+# Faults per frame (sensor link) and per reply (controller): rare, as on a bad cable, but
+# enough that every run meets several of each kind.
+FAULTS = {
+    "fault_flipped_bytes": 0.003, "fault_dropped_frames": 0.003, "fault_truncated_frames": 0.002,
+    "fault_garbage_inserts": 0.002, "fault_ff_runs": 0.001,
+    "slow_reply_probability": 0.003,
+}
+CONTROLLER_FAULTS = {"lost_reply_probability": 0.002, "garbled_reply_probability": 0.002}
+
+
+def _params_file(directory):
+    rig = yaml.safe_load(pathlib.Path(get_package_share_directory("autocal"), "config", "rig.yaml").read_text())
+    sim = rig["rig_sim"]["ros__parameters"]
+    sim.update(FAULTS)
+    declared = pathlib.Path(get_package_share_directory("rig_sim"), "config", "rig_sim.yaml").read_text()
+    # Controller reply faults where this version of the simulator has them.
+    sim.update({k: v for k, v in CONTROLLER_FAULTS.items() if k in declared})
+    path = pathlib.Path(directory) / "soak_rig.yaml"
+    path.write_text(yaml.safe_dump(rig, sort_keys=False))
+    return path, sorted(k for k in CONTROLLER_FAULTS if k not in sim)
+
+
+def _orphans(text):
+    """Live processes whose command line names the run's scratch directory."""
+    found = []
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            cmdline = pathlib.Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        if text in cmdline:
+            found.append(int(pid))
+    return found
+
+
+def _scratch(output):
+    for line in output.splitlines():
+        if "node logs in " in line:
+            return str(pathlib.Path(line.split("node logs in ")[1].rstrip(")")).parent)
+    return None
+
+
+def _read_bag(run):
+    """Every message of the run's bag through the project's reader; (count, last table state) or an error."""
+    bag_dir = run / "bag"
+    if not bag_dir.is_dir():
+        return 0, None
+    try:
+        from autocal_core import recording
+        rec = recording.open_recording(run)
+        states = list(rec.messages(topics=["/table/state"]))
+        return rec.message_count, (states[-1] if states else None)
+    except (ImportError, AttributeError):
+        from mcap_ros2.reader import read_ros2_messages
+        count, last = 0, None
+        for bag in sorted(bag_dir.glob("*.mcap")):
+            for message in read_ros2_messages(str(bag)):
+                count += 1
+                if message.channel.topic == "/table/state":
+                    last = message.ros_msg
+        return count, last
+
+
+def _check_files(run):
+    """Problems reading the run directory's files (an empty list when all are readable)."""
+    problems = []
+    if (run / "calibration.yaml").exists():
+        try:
+            calibration_file.load(run / "calibration.yaml")
+        except Exception as exc:  # noqa: BLE001 - any failure to read is what the soak looks for
+            problems.append(f"calibration.yaml: {exc}")
+    if (run / "observations.csv").exists():
+        try:
+            observations.read(run / "observations.csv")
+        except Exception as exc:  # noqa: BLE001
+            problems.append(f"observations.csv: {exc}")
+    try:
+        _read_bag(run)
+    except Exception as exc:  # noqa: BLE001
+        problems.append(f"bag: {exc}")
+    return problems
+
+
+def _truth_check(run):
+    cal = calibration_file.load(run / "calibration.yaml")
+    truth = yaml.safe_load((run / "sim_truth.yaml").read_text())
+    z = []
+    for name, triad in cal.triads.items():
+        z += [abs(e["error"] / e["sigma"]) for e in truth_errors(triad, truth["triads"][name]["matrix"])
+              if e["sigma"] > 0]
+    beyond = sum(v > 3.0 for v in z)
+    return beyond <= 2 and max(z) <= 4.5, f"{beyond} of {len(z)} parameters beyond 3 sigma, largest {max(z):.2f}"
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=20)
+    parser.add_argument("--keep", action="store_true", help="keep the run directories")
+    args = parser.parse_args()
+    out = pathlib.Path(tempfile.mkdtemp(prefix="autocal-soak-"))
+    params, missing = _params_file(out)
+    procedure = pathlib.Path(get_package_share_directory("calib_sequencer"), "procedures", "short.yaml")
+    autocal = pathlib.Path(get_package_prefix("autocal"), "lib", "autocal", "autocal")
+    print(f"faults: {FAULTS}; controller: "
+          f"{'not in this simulator: ' + ', '.join(missing) if missing else CONTROLLER_FAULTS}")
+    counts = {"succeeded": 0, "failed cleanly": 0, "defects": 0}
+    start = time.monotonic()
+    for i in range(args.runs):
+        runs = out / f"run{i:02d}"
+        t0 = time.monotonic()
+        done = subprocess.run([str(autocal), "calibrate", "--sim", "--procedure", str(procedure), "--params",
+                               str(params), "--out", str(runs), "--seed", str(100 + i)],
+                              capture_output=True, text=True, stdin=subprocess.DEVNULL, timeout=900)
+        wall = time.monotonic() - t0
+        scratch = _scratch(done.stdout + done.stderr)
+        orphans = _orphans(scratch) if scratch else []
+        run = next(iter(sorted(runs.iterdir())), None) if runs.exists() else None
+        problems = _check_files(run) if run else []
+        if orphans:
+            problems.append(f"processes left: {orphans}")
+        if done.returncode == 0:
+            ok, detail = _truth_check(run)
+            if not ok:
+                problems.append(f"truth: {detail}")
+        else:
+            reason = done.stderr.strip().splitlines()
+            detail = reason[-1] if reason else "(no reason printed)"
+            if not reason or "Traceback" in done.stderr:
+                problems.append("no clear reason")
+            if run is not None:
+                _, last = _read_bag(run)
+                if last is not None and (abs(last.inner_velocity) > 1e-3 or abs(last.outer_velocity) > 1e-3):
+                    problems.append(f"the table still moved at the end ({last.inner_velocity:.3f}, "
+                                    f"{last.outer_velocity:.3f} deg/s)")
+        kind = "defects" if problems else ("succeeded" if done.returncode == 0 else "failed cleanly")
+        counts[kind] += 1
+        print(f"run {i + 1:2d}: exit {done.returncode}, {wall:5.1f} s, {kind}: {detail}"
+              + (f"; PROBLEMS: {'; '.join(problems)}" if problems else ""), flush=True)
+    print(f"{args.runs} runs in {time.monotonic() - start:.0f} s: " + ", ".join(f"{v} {k}" for k, v in counts.items()))
+    if args.keep:
+        print(f"run directories: {out}")
+    else:
+        shutil.rmtree(out, ignore_errors=True)
+    sys.exit(1 if counts["defects"] else 0)
+
+
+if __name__ == "__main__":
+    main()
