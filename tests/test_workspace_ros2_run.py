@@ -72,3 +72,25 @@ def test_rig_file_sets_only_parameters_the_node_declares(package, tmp_path, node
     undeclared = sorted(name for name, value in got.items() if value is None)
     assert not undeclared, f"{rig_file}: {package}: not parameters of the node: {undeclared}"
     assert got == section
+
+
+# package -> (old name, new name, a value unlike the default): renamed to the unit-suffix convention.
+RENAMED = {
+    "imu_bridge": ("accel_noise", "accel_noise_g", 0.011),
+}
+
+
+@pytest.mark.parametrize("package", sorted(RENAMED))
+def test_an_old_parameter_name_is_read_for_one_release_with_a_warning(package, tmp_path, node_processes, probe):
+    old, new, value = RENAMED[package]
+    values = {**PARAMETERS[package](tmp_path), old: value}
+    params_file = tmp_path / "params.yaml"
+    params_file.write_text(yaml.safe_dump({package: {"ros__parameters": values}}))
+    proc = node_processes(package, ["--ros-args", "--params-file", params_file])
+    client = probe.create_client(GetParameters, f"/{package}/get_parameters")
+    wait_for(lambda: client.service_is_ready(), 60, message=f"/{package}/get_parameters", processes=[proc])
+    future = client.call_async(GetParameters.Request(names=[new]))
+    response = wait_for(lambda: future.result(), 30, message="parameter values", processes=[proc])
+    assert parameter_value_to_python(response.values[0]) == value
+    wait_for(lambda: f"parameter {old} is renamed {new}" in proc.output(), 10, message="the warning",
+             processes=[proc])

@@ -16,8 +16,8 @@ imu_bridge:
     baud: 921600
     layout_file: ""            # empty: share/autocal_core/layouts/scc4.yaml
     calibration_file: ""       # a calibration.yaml for the calibrated imu/<imu>/data streams
-    accel_noise: 0.003         # g RMS, covariance diagonals (SCC1300-D02 datasheet)
-    gyro_noise: 0.06           # deg/s RMS
+    accel_noise_g: 0.003       # g RMS, covariance diagonals (SCC1300-D02 datasheet)
+    gyro_noise_deg_s: 0.06     # deg/s RMS
 rotary_table:
   ros__parameters:
     port: /dev/ttyACM0         # ESP301 over USB; RS-232 adapters at 19200 baud

@@ -8,8 +8,8 @@ imu_bridge:
     frame_id_prefix: ""
     rate_hz: 0.0             # 0: the layout's rate_hz
     # Covariance diagonals: SCC1300-D02 datasheet noise; the D04 module (sensors gyro3, acc3) is noisier.
-    accel_noise: 0.003       # g RMS
-    gyro_noise: 0.06         # deg/s RMS
+    accel_noise_g: 0.003     # g RMS (old name accel_noise: read this release only)
+    gyro_noise_deg_s: 0.06   # deg/s RMS (old name gyro_noise: read this release only)
     sensor_noise: ["gyro3=0.14", "acc3=0.005"]
     reconnect_min_s: 0.2
     reconnect_max_s: 5.0

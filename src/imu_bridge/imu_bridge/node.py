@@ -10,16 +10,16 @@ import numpy as np
 import rclpy
 from calib_interfaces.msg import RawFrame
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu, Temperature
 
+from autocal_core.layout import LayoutError, default_layout_file, load_layout
+from autocal_core.params import Param, declare
 from imu_bridge.corrections import CalibrationError, CalibrationMismatch, load_corrections
 from imu_bridge.decoder import FrameDecoder
-from autocal_core.layout import LayoutError, default_layout_file, load_layout
 from imu_bridge.range_switch import RangeSwitch
 from imu_bridge.serial_link import OPEN, SerialLink
 from imu_bridge.serialized import imu_template, raw_frame_template, temperature_template
@@ -34,6 +34,36 @@ def _split(seconds):
     """Seconds as (sec, nanosec) of builtin_interfaces/Time."""
     ns = int(round(seconds * 1e9))
     return ns // 1_000_000_000, ns % 1_000_000_000
+
+
+PARAMS = (
+    Param("port", "/dev/ttyUSB0", "serial port of the sensor unit (device or stable symlink)"),
+    Param("baud", 921600, "serial baud rate", (1200, 12_000_000)),
+    Param("layout_file", "", "layout YAML of the frames; empty: the installed share/autocal_core/layouts/scc4.yaml"),
+    Param("calibration_file", "", "calibration YAML of calib_solver; empty: no calibrated imu/<imu>/data"),
+    Param("frame_id_prefix", "", "prepended to every frame_id of the layout's IMUs"),
+    Param("rate_hz", 0.0, "the unit's frame rate for the time stamps' first guess; 0: the layout's rate_hz",
+          (0.0, 100_000.0)),
+    Param("accel_noise_g", 0.003, "accelerometer noise, g RMS per sample (covariance diagonal)", (0.0, 10.0),
+          old="accel_noise"),
+    Param("gyro_noise_deg_s", 0.06, "gyro noise, deg/s RMS per sample (covariance diagonal)", (0.0, 100.0),
+          old="gyro_noise"),
+    Param("sensor_noise", [""], "per-sensor noise overrides, 'sensor=rms' in the field's units"),
+    Param("reconnect_min_s", 0.2, "first back-off before reopening a lost port, s", (0.01, 10.0)),
+    Param("reconnect_max_s", 5.0, "longest back-off before reopening a lost port, s", (0.01, 60.0)),
+    Param("confirm_silence_s", 0.0005, "silence after a frame that proves its length when no next header "
+          "follows yet, s", (0.0001, 0.1)),
+    Param("diagnostics_period_s", 1.0, "period of /diagnostics, s", (0.05, 60.0)),
+    Param("queue_depth", 100, "publisher history depth", (1, 10_000)),
+    Param("publish_temperature", True, "publish imu/temperature/<sensor>"),
+    Param("temperature_decimation", 1, "publish temperatures every n-th frame", (1, 100_000)),
+    Param("publish_raw_frame", True, "publish imu/raw_frame (every field marked log)"),
+    Param("range_switch_low", "", "low-range gyro triad whose differing axes switch (empty: off), e.g. gyro_lo"),
+    Param("range_switch_high", "", "high-range triad that takes over near saturation, e.g. gyro_hi"),
+    Param("range_switch_threshold", 90.0, "low-range magnitude (frame units) at which the high range takes over",
+          (0.001, 1e6)),
+    Param("range_switch_hysteresis", 10.0, "the low range returns below threshold - hysteresis", (0.0, 1e6)),
+)
 
 
 class _ImuStream:
@@ -101,50 +131,10 @@ class ImuBridge(Node):
 
     # --- parameters -------------------------------------------------------------------------------
     def _declare_parameters(self):
-        def floats(lo, hi):
-            return [FloatingPointRange(from_value=float(lo), to_value=float(hi))]
-
-        def ints(lo, hi):
-            return [IntegerRange(from_value=lo, to_value=hi)]
-
-        spec = [
-            ("port", "/dev/ttyUSB0", "serial port of the sensor unit (device or stable symlink)", {}),
-            ("baud", 921600, "serial baud rate", {"integer_range": ints(1200, 12_000_000)}),
-            ("layout_file", "", "layout YAML of the frames; empty: the installed share/autocal_core/layouts/scc4.yaml", {}),
-            ("calibration_file", "", "calibration YAML of calib_solver; empty: no calibrated imu/<imu>/data", {}),
-            ("frame_id_prefix", "", "prepended to every frame_id of the layout's IMUs", {}),
-            ("rate_hz", 0.0, "the unit's frame rate for the time stamps' first guess; 0: the layout's rate_hz",
-             {"floating_point_range": floats(0.0, 100_000.0)}),
-            ("accel_noise", 0.003, "accelerometer noise, g RMS per sample (covariance diagonal)",
-             {"floating_point_range": floats(0.0, 10.0)}),
-            ("gyro_noise", 0.06, "gyro noise, deg/s RMS per sample (covariance diagonal)",
-             {"floating_point_range": floats(0.0, 100.0)}),
-            ("sensor_noise", [""], "per-sensor noise overrides, 'sensor=rms' in the field's units", {}),
-            ("reconnect_min_s", 0.2, "first back-off before reopening a lost port, s",
-             {"floating_point_range": floats(0.01, 10.0)}),
-            ("reconnect_max_s", 5.0, "longest back-off before reopening a lost port, s",
-             {"floating_point_range": floats(0.01, 60.0)}),
-            ("confirm_silence_s", 0.0005, "silence after a frame that proves its length when no next header "
-             "follows yet, s", {"floating_point_range": floats(0.0001, 0.1)}),
-            ("diagnostics_period_s", 1.0, "period of /diagnostics, s", {"floating_point_range": floats(0.05, 60.0)}),
-            ("queue_depth", 100, "publisher history depth", {"integer_range": ints(1, 10_000)}),
-            ("publish_temperature", True, "publish imu/temperature/<sensor>", {}),
-            ("temperature_decimation", 1, "publish temperatures every n-th frame",
-             {"integer_range": ints(1, 100_000)}),
-            ("publish_raw_frame", True, "publish imu/raw_frame (every field marked log)", {}),
-            ("range_switch_low", "", "low-range gyro triad whose differing axes switch (empty: off), e.g. gyro_lo", {}),
-            ("range_switch_high", "", "high-range triad that takes over near saturation, e.g. gyro_hi", {}),
-            ("range_switch_threshold", 90.0, "low-range magnitude (frame units) at which the high range takes over",
-             {"floating_point_range": floats(0.001, 1e6)}),
-            ("range_switch_hysteresis", 10.0, "the low range returns below threshold - hysteresis",
-             {"floating_point_range": floats(0.0, 1e6)}),
-        ]
-        for name, default, description, ranges in spec:
-            self.declare_parameter(name, default, ParameterDescriptor(description=description, **ranges))
-        self._parameter_names = [name for name, *_ in spec]
+        self._values = declare(self, PARAMS)
 
     def _params(self):
-        return {n: self.get_parameter(n).value for n in self._parameter_names}
+        return {p.name: self.get_parameter(p.name).value for p in PARAMS}
 
     def _load_calibration(self, path):
         if not path:
@@ -171,7 +161,7 @@ class ImuBridge(Node):
 
     def _noise(self, p):
         """Noise RMS per field index, in the field's units."""
-        by_kind = {"accel": p["accel_noise"], "gyro": p["gyro_noise"]}
+        by_kind = {"accel": p["accel_noise_g"], "gyro": p["gyro_noise_deg_s"]}
         by_sensor = {}
         for entry in p["sensor_noise"]:
             if not entry:
@@ -383,7 +373,7 @@ def main(args=None):
     rclpy.init(args=args)  # installs the SIGINT and SIGTERM handlers: spin() then ends
     try:
         node = ImuBridge()
-    except (LayoutError, InvalidParameterValueException, InvalidParameterTypeException) as exc:
+    except (LayoutError, ValueError, InvalidParameterValueException, InvalidParameterTypeException) as exc:
         # Start-up configuration: refused with what was wrong, no traceback.
         what = "layout" if isinstance(exc, LayoutError) else "parameter"
         rclpy.logging.get_logger("imu_bridge").fatal(f"{what} refused: {exc}")
