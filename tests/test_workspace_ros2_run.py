@@ -77,6 +77,7 @@ def test_rig_file_sets_only_parameters_the_node_declares(package, tmp_path, node
 # package -> (old name, new name, a value unlike the default): renamed to the unit-suffix convention.
 RENAMED = {
     "imu_bridge": ("accel_noise", "accel_noise_g", 0.011),
+    "calib_solver": ("latitude", "latitude_deg", 12.5),
 }
 
 

@@ -39,7 +39,7 @@ rotary_table:
 calib_solver:
   ros__parameters:
     method: sensor_model       # or correction: the source's M = A U~^T (U~ U~^T)^-1
-    earth_rate: pairing        # pairing, known (latitude, heading) or ignore
+    earth_rate: pairing        # pairing, known (latitude_deg, heading_deg) or ignore
     g_sensitivity: false
     temperature: false
     outlier_sigma: 5.0

@@ -1,18 +1,36 @@
 """ROS 2 node of calib_solver: the `calibration/solve` service over the ROS-free estimator."""
 
 import rclpy
+import rclpy.exceptions
 import rclpy.executors
 import rclpy.signals
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
 
 from calib_interfaces.msg import ResidualSummary
 from calib_interfaces.srv import Solve
 
 from autocal_core.calibration import CalibrationError
+from autocal_core.params import Param, declare
+
 from .estimator import EARTH_RATE_MODES, METHODS, SolveError, SolveOptions
 from .observations import ObservationError
 from .outputs import solve_file
+
+
+# Node parameter -> solve option (calib_solver.estimator.SolveOptions): the defaults of every solve.
+PARAMS = (
+    Param("method", "sensor_model", f"least-squares form: {', '.join(METHODS)}"),
+    Param("weighted", True, "weight observations by 1/sem^2 when every one has a sem"),
+    Param("earth_rate", "pairing", f"Earth rate: {', '.join(EARTH_RATE_MODES)} (known needs the latitude)"),
+    Param("latitude_deg", 49.2, "latitude of the rig, deg (used with earth_rate: known)", (-90.0, 90.0),
+          old="latitude"),
+    Param("heading_deg", 0.0, "azimuth of the table's x axis, deg clockwise from north", (-360.0, 360.0),
+          old="heading"),
+    Param("g_sensitivity", False, "fit the gyro's sensitivity to specific force"),
+    Param("temperature", False, "fit a linear temperature term of bias"),
+    Param("outlier_sigma", 5.0, "flag an observation whose residual exceeds this many sigma", (1.0, 100.0)),
+)
+OPTION_OF = {"latitude_deg": "latitude", "heading_deg": "heading"}
 
 
 class SolverNode(Node):
@@ -20,31 +38,11 @@ class SolverNode(Node):
 
     def __init__(self):
         super().__init__("calib_solver")
-        self.declare_parameter("method", "sensor_model", ParameterDescriptor(
-            description=f"Least-squares form: {', '.join(METHODS)}"))
-        self.declare_parameter("weighted", True, ParameterDescriptor(
-            description="Weight observations by 1/sem^2 when every one has a sem"))
-        self.declare_parameter("earth_rate", "pairing", ParameterDescriptor(
-            description=f"Earth rate: {', '.join(EARTH_RATE_MODES)} (known needs latitude)"))
-        self.declare_parameter("latitude", 49.2, ParameterDescriptor(
-            description="Latitude of the rig, deg (used with earth_rate: known)",
-            floating_point_range=[FloatingPointRange(from_value=-90.0, to_value=90.0)]))
-        self.declare_parameter("heading", 0.0, ParameterDescriptor(
-            description="Azimuth of the table's x axis, deg clockwise from north",
-            floating_point_range=[FloatingPointRange(from_value=-360.0, to_value=360.0)]))
-        self.declare_parameter("g_sensitivity", False, ParameterDescriptor(
-            description="Fit the gyro's sensitivity to specific force"))
-        self.declare_parameter("temperature", False, ParameterDescriptor(
-            description="Fit a linear temperature term of bias"))
-        self.declare_parameter("outlier_sigma", 5.0, ParameterDescriptor(
-            description="Flag an observation whose residual exceeds this many sigma",
-            floating_point_range=[FloatingPointRange(from_value=1.0, to_value=100.0)]))
+        declare(self, PARAMS)
         self.create_service(Solve, "calibration/solve", self.on_solve)
 
     def default_options(self):
-        names = ("method", "weighted", "earth_rate", "latitude", "heading", "g_sensitivity",
-                 "temperature", "outlier_sigma")
-        return {name: self.get_parameter(name).value for name in names}
+        return {OPTION_OF.get(p.name, p.name): self.get_parameter(p.name).value for p in PARAMS}
 
     def on_solve(self, request, response):
         try:
@@ -77,7 +75,13 @@ class SolverNode(Node):
 def main(args=None):
     # rclpy's own handlers (SIGINT and SIGTERM) shut the context down and wake the spin.
     rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.ALL)
-    node = SolverNode()
+    try:
+        node = SolverNode()
+    except (ValueError, rclpy.exceptions.InvalidParameterValueException,
+            rclpy.exceptions.InvalidParameterTypeException) as exc:
+        rclpy.logging.get_logger("calib_solver").fatal(f"parameter refused: {exc}")
+        rclpy.try_shutdown()
+        raise SystemExit(2) from None
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):

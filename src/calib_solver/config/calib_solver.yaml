@@ -8,10 +8,10 @@ calib_solver:
     # Weight by 1/sem^2 when every observation of a triad has a sem.
     weighted: true
     # pairing: Earth rate not modelled, the procedure's direction/orientation pairs cancel it
-    # (flagged when they do not); known: added from latitude and heading; ignore.
+    # (flagged when they do not); known: added from latitude_deg and heading_deg; ignore.
     earth_rate: pairing
-    latitude: 49.2
-    heading: 0.0
+    latitude_deg: 49.2     # (old name latitude: read this release only)
+    heading_deg: 0.0       # (old name heading: read this release only)
     # Optional terms: gyro sensitivity to specific force, linear temperature term of bias.
     g_sensitivity: false
     temperature: false
