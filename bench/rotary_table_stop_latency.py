@@ -43,7 +43,7 @@ def main():
 
     import rclpy
     from rclpy.context import Context
-    from rig_sim.esp301 import Esp301Emulator
+    from rig_sim.esp301_server import Esp301Emulator
     from test_rotary_table_node import CONFIG, TableClient
 
     workdir = tempfile.TemporaryDirectory(prefix="rotary_table_bench_")

@@ -11,7 +11,8 @@ import serial
 from hypothesis import given, settings, strategies as st
 
 from rostest_support import wait_for
-from rig_sim.esp301 import AxisConfig, Controller, Esp301Config, Esp301Emulator, error_text
+from rig_sim.esp301 import AxisConfig, Controller, Esp301Config, error_text
+from rig_sim.esp301_server import Esp301Emulator
 from rig_sim.motion import AxisMotion, plan_move, plan_velocity
 
 

@@ -37,7 +37,7 @@ def _recovers(client, emulator, proc):
 
 @pytest.fixture
 def emulator_factory(tmp_path):
-    from rig_sim.esp301 import Esp301Emulator
+    from rig_sim.esp301_server import Esp301Emulator
 
     made = []
 

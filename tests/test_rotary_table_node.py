@@ -100,7 +100,7 @@ def start_table(node_processes, emulator, *params):
 
 @pytest.fixture
 def emulator(tmp_path):
-    from rig_sim.esp301 import Esp301Emulator
+    from rig_sim.esp301_server import Esp301Emulator
 
     emu = Esp301Emulator(link_path=tmp_path / "esp301")
     emu.start()

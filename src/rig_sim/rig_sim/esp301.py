@@ -1,22 +1,17 @@
-"""An emulated Newport ESP301 motion controller speaking its serial protocol on a pseudo-terminal.
+"""The ESP301's command interpreter: lines in, replies out, axes in motion on an injected clock (no I/O).
 
-API (stable; the rotary_table tests code against it)::
+    controller = Controller(Esp301Config(), clock=time.monotonic, wait=None)
+    controller.handle("1MO;1PA10;1TP")    # -> ["0.0000"] (the move has just begun): one line's replies
+    controller.execute(line, reply)       # the same, reply(text) called once per answered query
+    controller.axis_state(axis, t=None)   # (position, velocity, moving) as TP/TV/MD read
+    controller.axis_motion(axis, t, physical=False) -> (position, velocity, acceleration)
+    controller.extremes(axis)             # (min, max) physical angle ever reached
+    controller.commands                   # [(time, "1PA10"), ...] every command with its instant
+    controller.errors()                   # the error FIFO [(code, text), ...] without popping it
 
-    emu = Esp301Emulator(config=Esp301Config(), link_path=None)
-    path = emu.start()        # the pty slave path, or link_path (a symlink to it)
-    serial.Serial(path, 19200, rtscts=True, timeout=0.5)   # what a client does
-    emu.path                  # same as start()'s return value
-    emu.set_fault(mode)       # None | "no_reply" | "garbled" | "stall_after_limit" | "vanish"
-    emu.restore()             # clears the fault; after "vanish" the port comes back at the same link
-    emu.commands              # copy of [(time.monotonic(), "1PA10"), ...]: every command, upper case,
-                              # spaces removed, with the instant it took effect
-    emu.axis_state(axis, t=None) -> (position, velocity, moving)   # as TP/TV/MD read; t on the
-                              # time.monotonic() clock, a float or an array (then arrays come back)
-    emu.axis_motion(axis, t, physical=False) -> (position, velocity, acceleration)
-    emu.axis_extremes(axis)   -> (min, max) physical angle the axis ever reached (ramps included)
-    emu.controller            # the interpreter (Controller): config, axes, fifo, last_limit_time
-    emu.errors()              # copy of the error FIFO [(code, text), ...] without popping it
-    emu.stop()
+`clock()` is the time every command takes effect at; `wait(t)` is called where the line must
+block until t (WT, WS) and defaults to sleeping on time.monotonic. rig_sim.esp301_server puts the
+interpreter on a pseudo-terminal (and injects the link faults).
 
 Protocol (docs/esp301.md): CR-terminated lines (LF ignored), `;`-separated commands,
 case and spaces ignored, `[axis]MN[param][,param]`; setters are silent, a query answers one
@@ -33,25 +28,16 @@ of `home_period` from where it started: no unwinding, so a cable can stay wound)
 raises n=20); TJ 1 = trapezoidal, 2 = S-curve (the trapezoid averaged over max(AC, AG) / JK,
 see rig_sim.motion), TJ while moving raises n=32; VA > VU raises n=10, AC/AG > AU n=11; motion on an
 unconfigured axis raises n=00; `ST` and `MO`/`MF` without axis act on all axes.
-
-Fault modes: "no_reply" executes commands but sends nothing; "garbled" corrupts the
-characters of every reply (still CR LF terminated); "stall_after_limit" stops reading for
-`stall_after_limit_s` after each limit hit; "vanish" closes the pty (the port and the link
-disappear) until restore().
 """
 
 import collections
 import math
-import os
-import random
 import re
-import select
 import threading
 import time
 from dataclasses import dataclass, field
 
 from rig_sim.motion import AxisMotion, Piece, first_crossing, plan_move, plan_stop, plan_velocity
-from rig_sim.pty_link import close_pty, open_pty
 
 GENERAL_ERRORS = {
     0: "NO ERROR DETECTED",
@@ -85,7 +71,6 @@ AXIS_ERRORS = {
     30: "COMMAND NOT ALLOWED DURING HOMING",
     32: "INVALID TRAJECTORY MODE FOR MOVING",
 }
-FAULT_MODES = (None, "no_reply", "garbled", "stall_after_limit", "vanish")
 SERVO_TICK_S = 0.0004  # TB? timestamps count 400 us servo ticks
 
 
@@ -124,7 +109,7 @@ def _default_axes():
 
 @dataclass
 class Esp301Config:
-    """The emulated controller: axes, reply timing and fault parameters."""
+    """The emulated controller: axes and start-up state (the interpreter's), reply timing and faults (the server's)."""
 
     axes: list = field(default_factory=_default_axes)
     version: str = "ESP301 Version 1.1.1 16/01/14"
@@ -179,11 +164,10 @@ class _Axis:
 
 
 class Controller:
-    """The ESP301's command interpreter and motion state, without any I/O (the emulator wraps it)."""
+    """The ESP301's command interpreter and motion state, without any I/O (esp301_server serves it)."""
 
-    def __init__(self, config, clock=time.monotonic, wait=None, on_command=None):
+    def __init__(self, config, clock=time.monotonic, wait=None):
         self.config = config
-        self.on_command = on_command  # on_command(time, command): the instant each command took effect
         self.clock = clock
         self._wait = wait or self._sleep_until
         self.start_time = clock()
@@ -193,6 +177,7 @@ class Controller:
         self.fifo = collections.deque()
         self.last_limit_time = None
         self.lock = threading.RLock()
+        self._commands = []  # (instant it took effect, command): what tests and benches check against
 
     @staticmethod
     def _sleep_until(t):
@@ -252,12 +237,53 @@ class Controller:
         axis.min_seen, axis.max_seen = min(axis.min_seen, lo), max(axis.max_seen, hi)
         axis._extremes_until = now
 
+    # -- observation (tests, the sensor unit) -----------------------------------------
     def extremes(self, number):
+        """(min, max) physical angle an axis (1-based) ever reached, ramps and overshoots included."""
         with self.lock:
             axis = self.axes[number - 1]
             now = self.clock()
             lo, hi = axis.motion.extremes(axis._extremes_until, now)
             return min(axis.min_seen, lo), max(axis.max_seen, hi)
+
+    @property
+    def commands(self):
+        """Every command so far, upper case, spaces removed, with the instant it took effect."""
+        with self.lock:
+            return list(self._commands)
+
+    def errors(self):
+        """The error FIFO [(code, text), ...] without popping it."""
+        with self.lock:
+            return [(code, error_text(code)) for code, _ in self.fifo]
+
+    def axis_state(self, number, t=None):
+        """(position, velocity, moving) of an axis (1-based) at t (default now), as TP/TV/MD read."""
+        position, velocity, _ = self.axis_motion(number, t)
+        with self.lock:
+            axis = self.axes[number - 1]
+            now = self.clock() if t is None else t
+            if isinstance(now, (int, float)):
+                moving = self.moving(axis, now)
+            else:
+                moving = ((now < axis.motion.end_time())
+                          | (axis.homing and axis.event is not None and now < axis.event[0]))
+        return position, velocity, moving
+
+    def axis_motion(self, number, t=None, physical=False):
+        """(position, velocity, acceleration) of an axis at t (a float or an array of times).
+
+        Positions are the controller's (as TP reads) or, with physical, the stage's angle from
+        its home (they differ only after DH); the sensor unit uses the physical angle.
+        """
+        with self.lock:
+            axis = self.axes[number - 1]
+            offset = 0.0 if physical else axis.origin
+            if t is None or isinstance(t, (int, float)):
+                p, v, acc = axis.motion.state(self.clock() if t is None else float(t))
+                return p - offset, v, acc
+            p, v, acc = axis.motion.states(t)
+            return p - offset, v, acc
 
     def moving(self, axis, t):
         homing = axis.homing and axis.event is not None and t < axis.event[0]
@@ -270,6 +296,12 @@ class Controller:
             axis.min_seen, axis.max_seen = min(axis.min_seen, position), max(axis.max_seen, position)
 
     # -- the line interpreter -----------------------------------------------------
+    def handle(self, line):
+        """Runs one received line (without its CR); returns the replies of its queries, in order."""
+        replies = []
+        self.execute(line, replies.append)
+        return replies
+
     def execute(self, line, reply):
         """Runs one received line; reply(text) is called once per answered query."""
         for raw in line.replace(" ", "").replace("\t", "").upper().split(";"):
@@ -278,8 +310,7 @@ class Controller:
             with self.lock:
                 now = self.clock()
                 self.update(now)
-                if self.on_command:
-                    self.on_command(now, raw)
+                self._commands.append((now, raw))
                 try:
                     text = self._command(raw, now)
                 except CommandError as error:
@@ -387,24 +418,16 @@ class Controller:
         if mnemonic in ("TP", "TV", "DP", "DV", "MD", "ID"):
             raise CommandError(6)
         if mnemonic in ("MO", "MF"):
-            if params:
-                raise CommandError(6)
-            if not axis.configured:
-                if all_axes:
-                    return None
-                raise CommandError(axis.code(0))
+            if not self._plain_command_applies(axis, params, all_axes):
+                return None
             if mnemonic == "MF" and axis.motor_on:
                 self._freeze(axis, now)
                 axis.event, axis.homing = None, False
             axis.motor_on = mnemonic == "MO"
             return None
         if mnemonic == "ST":
-            if params:
-                raise CommandError(6)
-            if not axis.configured:
-                if all_axes:
-                    return None
-                raise CommandError(axis.code(0))
+            if not self._plain_command_applies(axis, params, all_axes):
+                return None
             if axis.homing:
                 axis.homing = False
                 self.push_error(axis.code(20))
@@ -466,6 +489,17 @@ class Controller:
                                           s["deceleration"]))
         return None
 
+    @staticmethod
+    def _plain_command_applies(axis, params, all_axes):
+        """Checks MO/MF/ST (no parameters); False: an unconfigured axis an all-axes command skips."""
+        if params:
+            raise CommandError(6)
+        if not axis.configured:
+            if all_axes:
+                return False
+            raise CommandError(axis.code(0))
+        return True
+
     def _start_smoothing(self, axis, now):
         """S-curve window for a move starting now; kept unchanged while the axis moves."""
         if self.moving(axis, now):
@@ -516,198 +550,10 @@ def _number(text, nonnegative=False):
     return value
 
 
-class Esp301Emulator:
-    """The controller on a pseudo-terminal, served by a thread (see the module docstring for the API)."""
-
-    def __init__(self, config=None, link_path=None):
-        self.config = config or Esp301Config()
-        self.link_path = str(link_path) if link_path else None
-        self.controller = Controller(self.config, wait=self._wait_until, on_command=self._record)
-        self._commands = []
-        self._commands_lock = threading.Lock()
-        self._fault = None
-        self._random = random.Random(self.config.seed)
-        self._master = self._slave = None
-        self._slave_name = None
-        self._thread = None
-        self._running = threading.Event()
-        self._pty_lock = threading.Lock()
-        self._close_request = threading.Event()
-        self._closed = threading.Event()
-
-    # -- life cycle ---------------------------------------------------------------
-    def start(self):
-        """Opens the pty, starts serving it, and returns the path clients open."""
-        if self._fault == "vanish":  # a new start brings a vanished port back
-            self.restore()
-        if self._thread is None:
-            if self._master is None:
-                self._open_pty()
-            self._running.set()
-            self._thread = threading.Thread(target=self._serve, name="esp301-emulator", daemon=True)
-            self._thread.start()
-        return self.path
-
-    def stop(self):
-        """Stops serving, closes the pty and removes the link."""
-        self._running.clear()
-        if self._thread is not None:
-            self._thread.join(5.0)
-            self._thread = None
-        self._close_pty()
-
-    def __enter__(self):
-        self.start()
-        return self
-
-    def __exit__(self, *exc):
-        self.stop()
-
-    @property
-    def path(self):
-        return self.link_path or self._slave_name
-
-    def _open_pty(self):
-        with self._pty_lock:
-            self._master, self._slave, self._slave_name = open_pty(self.link_path)
-
-    def _close_pty(self):
-        with self._pty_lock:
-            close_pty(self._master, self._slave, self._slave_name, self.link_path)
-            self._master = self._slave = None
-
-    # -- faults ---------------------------------------------------------------------
-    def set_fault(self, mode):
-        """Selects a fault mode (None clears it; "vanish" closes the port before returning)."""
-        if mode not in FAULT_MODES:
-            raise ValueError(f"fault mode {mode!r}: allowed {FAULT_MODES}")
-        previous, self._fault = self._fault, mode
-        if mode == "vanish" and previous != "vanish":
-            if self._thread is None:
-                self._close_pty()
-            else:  # the serving thread closes it, so it never touches a reused descriptor
-                self._closed.clear()
-                self._close_request.set()
-                self._closed.wait(5.0)
-        elif previous == "vanish" and mode != "vanish":
-            self._open_pty()
-
-    def restore(self):
-        """Clears any fault; a vanished port comes back (same link path)."""
-        self.set_fault(None)
-
-    @property
-    def fault(self):
-        return self._fault
-
-    # -- observation for tests and the sensor emulator --------------------------------
-    @property
-    def commands(self):
-        with self._commands_lock:
-            return list(self._commands)
-
-    def errors(self):
-        with self.controller.lock:
-            return [(code, error_text(code)) for code, _ in self.controller.fifo]
-
-    def axis_state(self, axis, t=None):
-        """(position, velocity, moving) of a controller axis (1-based) at monotonic time t, as TP/TV read."""
-        position, velocity, _ = self.axis_motion(axis, t)
-        ctl = self.controller
-        with ctl.lock:
-            a = ctl.axes[axis - 1]
-            now = time.monotonic() if t is None else t
-            if isinstance(now, (int, float)):
-                moving = ctl.moving(a, now)
-            else:
-                moving = (now < a.motion.end_time()) | (a.homing and a.event is not None and now < a.event[0])
-        return position, velocity, moving
-
-    def axis_motion(self, axis, t=None, physical=False):
-        """(position, velocity, acceleration) of an axis at t (a float or an array of times).
-
-        Positions are the controller's (as TP reads) or, with physical, the stage's angle from
-        its home (they differ only after DH); the sensor emulator uses the physical angle.
-        """
-        ctl = self.controller
-        with ctl.lock:
-            a = ctl.axes[axis - 1]
-            offset = 0.0 if physical else a.origin
-            if t is None or isinstance(t, (int, float)):
-                p, v, acc = a.motion.state(time.monotonic() if t is None else float(t))
-                return p - offset, v, acc
-            p, v, acc = a.motion.states(t)
-            return p - offset, v, acc
-
-    def axis_extremes(self, axis):
-        """(min, max) physical angle the axis ever reached, ramps and overshoots included."""
-        return self.controller.extremes(axis)
-
-    # -- serving --------------------------------------------------------------------
-    def _wait_until(self, t):
-        while self._running.is_set() and not self._close_request.is_set():
-            delay = t - time.monotonic()
-            if delay <= 0:
-                return
-            time.sleep(min(delay, 0.02))
-
-    def _serve(self):
-        buffer = b""
-        while self._running.is_set():
-            if self._close_request.is_set():
-                self._close_request.clear()
-                self._close_pty()
-                self._closed.set()
-            master = self._master
-            if master is None:  # vanished
-                buffer = b""
-                time.sleep(0.02)
-                continue
-            try:
-                ready, _, _ = select.select([master], [], [], 0.05)
-                if not ready:
-                    continue
-                data = os.read(master, 4096)
-            except (OSError, ValueError):
-                continue  # closed under us (vanish) or no client: carry on
-            buffer += data
-            while b"\r" in buffer and self._running.is_set():
-                line, buffer = buffer.split(b"\r", 1)
-                self._handle(line.replace(b"\n", b"").decode("ascii", errors="replace"))
-
-    def _record(self, now, command):
-        with self._commands_lock:
-            self._commands.append((now, command))
-
-    def _handle(self, line):
-        now = time.monotonic()
-        ctl = self.controller
-        ctl.update(now)
-        if self._fault == "stall_after_limit" and ctl.last_limit_time is not None:
-            self._wait_until(ctl.last_limit_time + self.config.stall_after_limit_s)
-        ctl.execute(line, self._reply)
-
-    def _reply(self, text):
-        if self._fault in ("no_reply", "vanish"):
-            return
-        delay = self.config.reply_latency_s
-        if self.config.slow_reply_probability and self._random.random() < self.config.slow_reply_probability:
-            delay += self.config.slow_reply_s
-        if delay > 0:
-            self._wait_until(time.monotonic() + delay)
-        if self._fault == "garbled":
-            text = self._garble(text)
-        master = self._master
-        if master is None:
-            return
-        try:
-            os.write(master, text.encode("ascii", errors="replace") + b"\r\n")
-        except (BlockingIOError, OSError):
-            pass  # nobody reads, or the port vanished: the reply is lost like on a real line
-
-    def _garble(self, text):
-        junk = "#?@~%&*^!|x\x7f"
-        chars = [self._random.choice(junk) if self._random.random() < 0.5 else ch for ch in text]
-        if chars == list(text):
-            chars[0] = "#"
-        return "".join(chars)
+def __getattr__(name):
+    # rotary_table's tests still import the emulator from here; loaded on use so that the
+    # interpreter itself never imports the pty server. Remove once they import rig_sim.esp301_server.
+    if name == "Esp301Emulator":
+        from rig_sim.esp301_server import Esp301Emulator
+        return Esp301Emulator
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

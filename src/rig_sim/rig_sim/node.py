@@ -10,7 +10,8 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from rig_sim.esp301 import FAULT_MODES, Esp301Config
+from rig_sim.esp301 import Esp301Config
+from rig_sim.esp301_server import FAULT_MODES
 from autocal_core.layout import default_layout_file
 from rig_sim.rig import RigOptions, SimulatedRig
 from rig_sim.sensor_unit import FAULT_KINDS, LinkFaults

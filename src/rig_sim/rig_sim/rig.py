@@ -17,7 +17,8 @@ import numpy as np
 
 from autocal_core.layout import default_layout_file, load_layout
 from rig_sim.error_model import ErrorModelError, load_error_model
-from rig_sim.esp301 import Esp301Config, Esp301Emulator
+from rig_sim.esp301 import Esp301Config
+from rig_sim.esp301_server import Esp301Emulator
 from rig_sim.sensor_unit import LinkFaults, SensorUnit, SensorUnitEmulator
 
 HERE = pathlib.Path(__file__).resolve().parent

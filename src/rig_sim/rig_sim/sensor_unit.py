@@ -22,7 +22,7 @@ from scipy.signal import lfilter
 
 from rig_sim.firmware import FirmwareChain
 from rig_sim.physics import TablePhysics
-from rig_sim.pty_link import close_pty, open_pty
+from rig_sim.pty_link import PtyEmulator
 
 SYNC = b"\xff" * 8
 TRUTH_FORMAT = "autocal-rig-truth/1"
@@ -191,13 +191,15 @@ class SensorUnit:
         return [self.header + raw[i * size:(i + 1) * size] for i in range(len(counters))]
 
 
-class SensorUnitEmulator:
+class SensorUnitEmulator(PtyEmulator):
     """Streams a SensorUnit's frames in real time on a pseudo-terminal, with link faults and a truth file."""
+
+    thread_name = "sensor-unit-emulator"
 
     def __init__(self, unit, link_path=None, faults=None, truth_file=None, chunk_s=0.02, seed=0,
                  truth_extra=None):
+        super().__init__(link_path)
         self.unit = unit
-        self.link_path = str(link_path) if link_path else None
         self.faults = faults or LinkFaults()
         self.truth_file = str(truth_file) if truth_file else None
         self.truth_extra = dict(truth_extra or {})
@@ -209,47 +211,19 @@ class SensorUnitEmulator:
         self.frames_sent = 0
         self.fault_log = []
         self._lock = threading.Lock()
-        self._master = self._slave = None
-        self._slave_name = None
         self._down_until = None
         self._reconnect_request = None
-        self._running = threading.Event()
-        self._thread = None
         self._truth_dirty = False
         self._truth_written = 0.0
         self.started_at = None
 
-    # -- life cycle ---------------------------------------------------------------------
-    def start(self):
-        """Opens the pty, writes the truth file and starts streaming; returns the path clients open."""
-        if self._thread is None:
-            self._open_pty()
-            self.started_at = time.monotonic()
-            self.write_truth()
-            self._running.set()
-            self._thread = threading.Thread(target=self._run, name="sensor-unit-emulator", daemon=True)
-            self._thread.start()
-        return self.path
-
-    def stop(self):
-        """Stops streaming, closes the pty, removes the link and writes the final truth file."""
-        self._running.clear()
-        if self._thread is not None:
-            self._thread.join(5.0)
-            self._thread = None
-        self._close_pty()
+    # -- life cycle (start, stop, path: PtyEmulator's) ------------------------------------
+    def _starting(self):
+        self.started_at = time.monotonic()
         self.write_truth()
 
-    def __enter__(self):
-        self.start()
-        return self
-
-    def __exit__(self, *exc):
-        self.stop()
-
-    @property
-    def path(self):
-        return self.link_path or self._slave_name
+    def _stopped(self):
+        self.write_truth()  # the final one
 
     def reconnect(self, down_s=None):
         """Closes the port now and brings it back after down_s (default faults.reconnect_down_s)."""
@@ -262,16 +236,8 @@ class SensorUnitEmulator:
         with self._lock:
             return dict(self.counts)
 
-    # -- pty ------------------------------------------------------------------------------
-    def _open_pty(self):
-        self._master, self._slave, self._slave_name = open_pty(self.link_path)
-
-    def _close_pty(self):
-        close_pty(self._master, self._slave, self._slave_name, self.link_path)
-        self._master = self._slave = None
-
     # -- streaming ------------------------------------------------------------------------
-    def _run(self):
+    def _serve(self):
         unit = self.unit
         while self._running.is_set():
             count = self.frames_per_chunk
