@@ -356,6 +356,17 @@ def test_reply_latency_and_stalled_replies_are_configurable(rig):
         assert time.monotonic() - sent >= 0.25
 
 
+def test_replies_are_lost_and_garbled_at_their_rates(rig):
+    emu, port = rig(Esp301Config(seed=7, lost_reply_probability=0.2, garbled_reply_probability=0.2))
+    good = "ESP301 Version 1.1.1 16/01/14"
+    port.timeout = 0.1
+    replies = [ask(port, "VE?") for _ in range(200)]
+    lost, garbled = replies.count(None), sum(r is not None and r != good for r in replies)
+    # Binomial(200, 0.2) and Binomial(~160, 0.2): well inside 5 sigma of 40 and 32.
+    assert 12 <= lost <= 68 and 8 <= garbled <= 58, (lost, garbled)
+    assert lost + garbled < 200 and all(len(r) == len(good) for r in replies if r is not None)
+
+
 def test_every_code_has_its_text():
     assert error_text(0) == "NO ERROR DETECTED"
     assert error_text(215) == "AXIS-2 MAXIMUM JERK EXCEEDED"

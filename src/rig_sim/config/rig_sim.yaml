@@ -22,6 +22,8 @@ rig_sim:
     reply_latency_s: 0.001
     slow_reply_probability: 0.0
     slow_reply_s: 0.33
+    lost_reply_probability: 0.0                # ESP301 replies lost at random (soak)
+    garbled_reply_probability: 0.0             # ESP301 replies garbled at random (soak)
     stall_after_limit_s: 3.0
     motors_on: false
     table_fault: ""                            # "", no_reply, garbled, stall_after_limit, vanish

@@ -116,6 +116,8 @@ class Esp301Config:
     reply_latency_s: float = 0.001
     slow_reply_probability: float = 0.0   # the real one stalls ~0.3% of replies ...
     slow_reply_s: float = 0.33            # ... for about 330 ms
+    lost_reply_probability: float = 0.0   # a reply that never arrives (a bad cable), per reply
+    garbled_reply_probability: float = 0.0  # a reply with corrupted characters, per reply
     stall_after_limit_s: float = 3.0
     home_search_s: float = 0.3            # OR: time spent finding the index once at the home switch
     motors_on: bool = False               # motor power at power-up

@@ -19,7 +19,8 @@ API (stable; the rotary_table tests code against it)::
     emu.stop()                # also: with Esp301Emulator(...) as emu; emu.error after a crash
 
 Replies leave `reply_latency_s` after their query (plus `slow_reply_s` with
-`slow_reply_probability`). Fault modes: "no_reply" executes commands but sends nothing;
+`slow_reply_probability`); with `lost_reply_probability` a reply is dropped and with
+`garbled_reply_probability` garbled, each at random (a bad cable, for the soak). Fault modes: "no_reply" executes commands but sends nothing;
 "garbled" corrupts the characters of every reply (still CR LF terminated); "stall_after_limit"
 stops reading for `stall_after_limit_s` after each limit hit; "vanish" closes the pty (the port
 and the link disappear) until restore().
@@ -149,7 +150,10 @@ class Esp301Emulator(PtyEmulator):
             delay += self.config.slow_reply_s
         if delay > 0:
             self._wait_until(time.monotonic() + delay)
-        if self._fault == "garbled":
+        if self.config.lost_reply_probability and self._random.random() < self.config.lost_reply_probability:
+            return
+        if self._fault == "garbled" or (self.config.garbled_reply_probability
+                                        and self._random.random() < self.config.garbled_reply_probability):
             text = self._garble(text)
         master = self._master
         if master is None:

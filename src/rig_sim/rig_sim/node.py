@@ -59,6 +59,9 @@ class RigSimNode(Node):
         self._declare("slow_reply_probability", 0.0, "share of ESP301 replies that stall slow_reply_s",
                       float_range=(0, 1))
         self._declare("slow_reply_s", 0.33, "length of a stalled ESP301 reply", float_range=(0, 10))
+        self._declare("lost_reply_probability", 0.0, "share of ESP301 replies lost at random", float_range=(0, 1))
+        self._declare("garbled_reply_probability", 0.0, "share of ESP301 replies garbled at random",
+                      float_range=(0, 1))
         self._declare("stall_after_limit_s", 3.0, "ESP301 silence after a limit hit (stall_after_limit)",
                       float_range=(0, 30))
         self._declare("motors_on", False, "ESP301 motor power at power-up (the real one starts off)")
@@ -108,6 +111,8 @@ class RigSimNode(Node):
         esp = replace(Esp301Config(), reply_latency_s=self._value("reply_latency_s"),
                       slow_reply_probability=self._value("slow_reply_probability"),
                       slow_reply_s=self._value("slow_reply_s"),
+                      lost_reply_probability=self._value("lost_reply_probability"),
+                      garbled_reply_probability=self._value("garbled_reply_probability"),
                       stall_after_limit_s=self._value("stall_after_limit_s"),
                       motors_on=self._value("motors_on"))
         return RigOptions(
