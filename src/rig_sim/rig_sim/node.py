@@ -5,14 +5,15 @@ import signal
 from dataclasses import replace
 
 import rclpy
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from autocal_core.layout import default_layout_file
+from autocal_core.params import Param, declare
 from rig_sim.esp301 import Esp301Config
 from rig_sim.esp301_server import FAULT_MODES
-from autocal_core.layout import default_layout_file
 from rig_sim.rig import RigOptions, SimulatedRig
 from rig_sim.sensor_unit import FAULT_KINDS, LinkFaults
 
@@ -22,8 +23,47 @@ TABLE_FAULTS = tuple("" if m is None else m for m in FAULT_MODES)
 LIVE = {"table_fault", "reconnect_down_s", *LINK_FAULT_PARAMETERS}
 
 
-def _float_range(low, high):
-    return [FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
+PARAMS = (
+    Param("table_link", "/tmp/autocal_sim/table", "stable path (symlink) of the ESP301's pty"),
+    Param("imu_link", "/tmp/autocal_sim/imu", "stable path (symlink) of the sensor unit's pty"),
+    Param("layout_file", "", "frame layout YAML; empty: autocal_core's layouts/scc4.yaml"),
+    Param("error_model_file", "", "error model YAML; empty: rig_sim's error_model_<layout>.yaml"),
+    Param("truth_file", "/tmp/autocal_sim/truth.yaml", "ground truth YAML (empty: none)"),
+    Param("seed", 0, "seed of the error model's draws, the noise and the faults",
+          (0, 2 ** 31 - 1)),
+    Param("latitude_deg", 49.2, "latitude of the rig (Earth rate), deg", (-90, 90)),
+    Param("heading_deg", 0.0, "azimuth of the table's x (outer axis), deg clockwise from north",
+          (-360, 360)),
+    Param("mount", [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+          "R_mount, row-major 3x3: sensor axes in platter axes (docs/kinematics.md)"),
+    Param("lever_arm_m", [0.0, 0.0, 0.0], "unit's offset from the axes' intersection, m, "
+                                          "added to every sensor's (centripetal acceleration)"),
+    Param("inner_axis", 1, "ESP301 axis of the inner axis", (1, 3)),
+    Param("outer_axis", 2, "ESP301 axis of the outer axis", (1, 3)),
+    Param("internal_rate_hz", 0.0, "internal sampling rate; 0: the error model's (500 Hz)",
+          (0, 20000)),
+    Param("decimation", 0, "samples averaged per frame; 0: the error model's (10)",
+          (0, 1000)),
+    Param("filter_cutoff_hz", 0.0, "Butterworth cutoff; 0: the error model's (5 Hz)",
+          (0, 10000)),
+    Param("chunk_s", 0.02, "frames are computed and written in chunks of about this long",
+          (0.001, 0.5)),
+    Param("reply_latency_s", 0.001, "ESP301 reply latency, s", (0, 5)),
+    Param("slow_reply_probability", 0.0, "share of ESP301 replies that stall slow_reply_s",
+          (0, 1)),
+    Param("slow_reply_s", 0.33, "length of a stalled ESP301 reply, s", (0, 10)),
+    Param("lost_reply_probability", 0.0, "share of ESP301 replies lost at random", (0, 1)),
+    Param("garbled_reply_probability", 0.0, "share of ESP301 replies garbled at random",
+          (0, 1)),
+    Param("stall_after_limit_s", 3.0, "ESP301 silence after a limit hit (stall_after_limit), s",
+          (0, 30)),
+    Param("motors_on", False, "ESP301 motor power at power-up (the real one starts off)"),
+    Param("table_fault", "", f"ESP301 fault mode: {', '.join(repr(m) for m in TABLE_FAULTS)}"),
+    *(Param(name, 0.0, f"probability per frame of {kind.replace('_', ' ')}", (0, 1))
+      for name, kind in LINK_FAULT_PARAMETERS.items()),
+    Param("reconnect_down_s", 0.5, "how long the sensor port stays away on a reconnect, s",
+          (0, 60)),
+)
 
 
 class RigSimNode(Node):
@@ -31,45 +71,7 @@ class RigSimNode(Node):
 
     def __init__(self):
         super().__init__("rig_sim")
-        self._declare("table_link", "/tmp/autocal_sim/table", "stable path (symlink) of the ESP301's pty")
-        self._declare("imu_link", "/tmp/autocal_sim/imu", "stable path (symlink) of the sensor unit's pty")
-        self._declare("layout_file", "", "frame layout (imu_bridge YAML); empty: imu_bridge's scc4.yaml")
-        self._declare("error_model_file", "", "error model YAML; empty: rig_sim's error_model_<layout>.yaml")
-        self._declare("truth_file", "/tmp/autocal_sim/truth.yaml", "ground truth YAML (empty: none)")
-        self._declare("seed", 0, "seed of the error model's draws, the noise and the faults",
-                      integer_range=(0, 2 ** 31 - 1))
-        self._declare("latitude_deg", 49.2, "latitude of the rig (Earth rate)", float_range=(-90, 90))
-        self._declare("heading_deg", 0.0, "azimuth of the table's x (outer axis), clockwise from north",
-                      float_range=(-360, 360))
-        self._declare("mount", [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-                      "R_mount, row-major 3x3: sensor axes in platter axes (docs/kinematics.md)")
-        self._declare("lever_arm_m", [0.0, 0.0, 0.0], "unit's offset from the axes' intersection, m, "
-                                                      "added to every sensor's (centripetal acceleration)")
-        self._declare("inner_axis", 1, "ESP301 axis of the inner axis", integer_range=(1, 3))
-        self._declare("outer_axis", 2, "ESP301 axis of the outer axis", integer_range=(1, 3))
-        self._declare("internal_rate_hz", 0.0, "internal sampling rate; 0: the error model's (500 Hz)",
-                      float_range=(0, 20000))
-        self._declare("decimation", 0, "samples averaged per frame; 0: the error model's (10)",
-                      integer_range=(0, 1000))
-        self._declare("filter_cutoff_hz", 0.0, "Butterworth cutoff; 0: the error model's (5 Hz)",
-                      float_range=(0, 10000))
-        self._declare("chunk_s", 0.02, "frames are computed and written in chunks of about this long",
-                      float_range=(0.001, 0.5))
-        self._declare("reply_latency_s", 0.001, "ESP301 reply latency", float_range=(0, 5))
-        self._declare("slow_reply_probability", 0.0, "share of ESP301 replies that stall slow_reply_s",
-                      float_range=(0, 1))
-        self._declare("slow_reply_s", 0.33, "length of a stalled ESP301 reply", float_range=(0, 10))
-        self._declare("lost_reply_probability", 0.0, "share of ESP301 replies lost at random", float_range=(0, 1))
-        self._declare("garbled_reply_probability", 0.0, "share of ESP301 replies garbled at random",
-                      float_range=(0, 1))
-        self._declare("stall_after_limit_s", 3.0, "ESP301 silence after a limit hit (stall_after_limit)",
-                      float_range=(0, 30))
-        self._declare("motors_on", False, "ESP301 motor power at power-up (the real one starts off)")
-        self._declare("table_fault", "", f"ESP301 fault mode: {', '.join(repr(m) for m in TABLE_FAULTS)}")
-        for name, kind in LINK_FAULT_PARAMETERS.items():
-            self._declare(name, 0.0, f"probability per frame of {kind.replace('_', ' ')}", float_range=(0, 1))
-        self._declare("reconnect_down_s", 0.5, "how long the sensor port stays away on a reconnect",
-                      float_range=(0, 60))
+        declare(self, PARAMS)
         self.rig = None
         try:
             self.rig = SimulatedRig(self._options())
@@ -87,14 +89,6 @@ class RigSimNode(Node):
             self.shutdown()
             raise
         self.add_on_set_parameters_callback(self._on_set)
-
-    def _declare(self, name, default, description, float_range=None, integer_range=None):
-        descriptor = ParameterDescriptor(description=description)
-        if float_range:
-            descriptor.floating_point_range = _float_range(*float_range)
-        if integer_range:
-            descriptor.integer_range = [IntegerRange(from_value=integer_range[0], to_value=integer_range[1], step=1)]
-        self.declare_parameter(name, default, descriptor)
 
     def _value(self, name):
         return self.get_parameter(name).value
