@@ -190,22 +190,35 @@ def test_calibrated_stream_missing_gyro_and_range_switch(node_processes, pty, li
     m_lo = np.array([[1.0, 0, 0, 0.5], [0, 1.02, 0, -0.25], [0, 0, 0.98, 0.1]])
     m_hi = np.array([[1.0, 0, 0, 0.0], [0, 0.5, 0, 1.0], [0, 0, 1.0, 0.0]])
 
+    # The sweep starts only once frames reach the test: the switch state is known (low) from then on,
+    # whatever the bridge saw before (it may open the port after the first frames were written).
+    sweep_start = None
+
     def frame_values(counter):
         # glo.y sweeps through the switch thresholds: 0, 95 (switch), 85 (stays high), 70 (back low)
-        glo_y = [0.0, 95.0, 85.0, 70.0][counter // 25 % 4]
+        phase = 0 if sweep_start is None or counter < sweep_start else (counter - sweep_start) // 25 % 4
+        glo_y = [0.0, 95.0, 85.0, 70.0][phase]
         return np.float32([0.1, -0.2, 0.98, 1.5, glo_y, -2.0, 2 * glo_y + 1.0, 24.5, 7.0]).tolist()
 
     counter = 0
-    try:
-        def sent_enough():
-            nonlocal counter
-            for _ in range(5):
-                pty.write(encode_frame(layout, counter, frame_values(counter)))
-                counter += 1
-            return len(listener.get("/imu/raw_frame")) >= 110 and len(listener.get("/imu/tilt/data")) >= 110
-        wait_for(sent_enough, 60, interval=0.02, message="110 frames published")
-    finally:
-        pass
+
+    def send(n):
+        nonlocal counter
+        for _ in range(n):
+            pty.write(encode_frame(layout, counter, frame_values(counter)))
+            counter += 1
+
+    def reaching_the_test():
+        send(1)
+        return listener.get("/imu/raw_frame") and listener.get("/imu/tilt/data")
+    wait_for(reaching_the_test, 60, interval=0.02, message="frames published")
+    sweep_start = counter
+
+    def sent_enough():
+        send(5)
+        swept = [m for m in listener.get("/imu/raw_frame") if m.sample_counter >= sweep_start]
+        return len(swept) >= 110 and len(listener.get("/imu/tilt/data")) >= 110
+    wait_for(sent_enough, 60, interval=0.02, message="110 frames of the sweep published")
     raw_by_stamp = {(m.header.stamp.sec, m.header.stamp.nanosec): m.sample_counter
                     for m in listener.get("/imu/raw_frame")}
     counters = sorted(raw_by_stamp.values())
@@ -256,7 +269,16 @@ def test_bad_bytes_are_counted_and_never_published(node_processes, pty, listen):
         wait_for(lambda: listener.get("/imu/raw_frame"), 30, message="first frame")
     finally:
         first = writer.stop()
-    before = wait_for(lambda: listener.diagnostics(), 10, message="diagnostics")[0]
+    # The counters before the faults: a diagnostics message published after the writer's last frame
+    # was decoded (an earlier one would leave frames of the writer inside the difference below).
+
+    def settled():
+        raws = listener.get("/imu/raw_frame")
+        diag = listener.diagnostics()
+        return diag if (raws and raws[-1].sample_counter == first - 1 and diag
+                        and int(diag[0]["frames"]) >= len(raws)) else None
+
+    before = wait_for(settled, 10, message="diagnostics counting every frame of the writer")[0]
     # Faults between intact frames, each kind five times, counters carry on through all of them.
     intact, stream, counter = [], [], first
     plan = ["truncated", "nan", "garbage", "bad_id", "dropped", "ff_run"] * 5 + ["intact"] * 5
