@@ -1,4 +1,4 @@
-"""The layout file: which float32 fields a sensor unit's frame carries, and how they form triads and IMUs."""
+"""The layout file: which float32 fields a sensor unit's frame carries (with an optional checksum), and how they form triads and IMUs."""
 
 import math
 import pathlib
@@ -9,7 +9,9 @@ from dataclasses import dataclass
 from autocal_core.yamlfile import InputError, mapping_problem, parse_yaml, read_text
 
 SYNC = b"\xff" * 8
-KINDS = ("accel", "gyro", "temp", "other")
+KINDS = ("accel", "gyro", "temp", "other", "crc")
+# The frame checksum (autocal_core.crc): no unit, never shown, at most one, the last field.
+CRC_KIND = "crc"
 TRIAD_KINDS = ("accel", "gyro")
 # Units on the wire (docs/contracts.md, "Units and conventions"); consumers convert to SI from these.
 UNITS = {"accel": ("g",), "gyro": ("deg/s",), "temp": ("degC",)}
@@ -69,7 +71,11 @@ class Imu:
 
 @dataclass(frozen=True, eq=False)
 class Layout:
-    """A validated layout; the frame is SYNC + frame_id + float32 counter + one float32 per field."""
+    """A validated layout; the frame is SYNC + frame_id + float32 counter + one float32 per field.
+
+    With a crc field (the last one), its slot holds the CRC-16 of the bytes crc_span covers: from
+    the counter (the first byte after SYNC + frame_id) up to the slot, as an integer-valued float32.
+    """
 
     path: str
     frame_id: bytes
@@ -80,6 +86,12 @@ class Layout:
     frame_length: int
     header_length: int  # bytes before the first field
     text: str  # the file's text, for recording with a run
+    crc_span: "tuple | None" = None  # (start, end) frame byte offsets the CRC covers; its slot starts at end
+
+    @property
+    def crc(self):
+        """The crc field, or None (the frame carries no checksum)."""
+        return self.fields[-1] if self.crc_span else None
 
     @property
     def field_names(self):
@@ -161,10 +173,12 @@ class _Validator:
         triads = self.triads(data["triads"], fields)
         imus = self.imus(data["imus"], triads)
         header = len(SYNC) + len(frame_id) + 4
+        length = header + 4 * len(fields)
+        crc_span = (len(SYNC) + len(frame_id), length - 4) if fields[-1].kind == CRC_KIND else None
         return Layout(
             path=str(self.path), frame_id=frame_id, rate_hz=float(rate), fields=fields,
             triads=types.MappingProxyType(triads), imus=types.MappingProxyType(imus),
-            frame_length=header + 4 * len(fields), header_length=header, text=text)
+            frame_length=length, header_length=header, text=text, crc_span=crc_span)
 
     def frame_id(self, value):
         if not isinstance(value, str) or not value:
@@ -179,13 +193,19 @@ class _Validator:
         fields, names, triples = [], {}, {}
         for i, item in enumerate(items):
             entry = f"fields[{i}]"
-            self.mapping(item, entry, ("sensor", "axis", "kind", "unit"), _FIELD_KEYS)
+            crc = isinstance(item, dict) and item.get("kind") == CRC_KIND
+            if crc:
+                self.crc_field(item, entry, i, len(items))
+                unit = ""
+            else:
+                self.mapping(item, entry, ("sensor", "axis", "kind", "unit"), _FIELD_KEYS)
             sensor = self.name(item["sensor"], f"{entry}.sensor")
             axis = self.name(item["axis"], f"{entry}.axis")
             kind = self.choice(item["kind"], f"{entry}.kind", KINDS)
-            unit = item["unit"]
-            if not isinstance(unit, str) or not unit:
-                self.fail(f"{entry}.unit", f"{unit!r} must be a non-empty string")
+            if not crc:
+                unit = item["unit"]
+                if not isinstance(unit, str) or not unit:
+                    self.fail(f"{entry}.unit", f"{unit!r} must be a non-empty string")
             if kind in UNITS:
                 self.choice(unit, f"{entry}.unit", UNITS[kind])
             flags = {}
@@ -204,6 +224,17 @@ class _Validator:
             triples[triple] = names[name] = i
             fields.append(Field(name, sensor, axis, kind, unit, flags["show"], flags["log"], i))
         return tuple(fields)
+
+    def crc_field(self, item, entry, index, count):
+        """The checksum's own rules: {sensor, axis, kind: crc, log?}, the last field (so it covers all others)."""
+        if "unit" in item:
+            self.fail(f"{entry}.unit", "a crc field has no unit (remove the key)")
+        if item.get("show", False) is not False:
+            self.fail(f"{entry}.show", f"{item['show']!r}: a crc field is never shown (remove the key)")
+        self.mapping(item, entry, ("sensor", "axis", "kind"), _FIELD_KEYS - {"unit"})
+        if index != count - 1:
+            self.fail(f"{entry}.kind", f"a crc field must be the last field (fields[{count - 1}]) and "
+                                       "there may be only one; it covers the counter and every field before it")
 
     def triads(self, items, fields):
         if not isinstance(items, dict):

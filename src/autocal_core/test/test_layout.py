@@ -5,6 +5,7 @@ import pathlib
 import pytest
 import yaml
 
+from autocal_core.crc import CHECK, crc16
 from autocal_core.layout import LayoutError, load_layout, parse_layout
 
 LAYOUTS = pathlib.Path(__file__).resolve().parents[1] / "layouts"
@@ -64,6 +65,9 @@ def test_temperature_names_get_the_axis_when_a_sensor_has_several():
     assert layout.temperature_names() == {3: "a_t1", 4: "a_t2"}
     assert layout.imus["i"].gyro is None
     assert all(f.log for f in layout.fields) and not any(f.show for f in layout.fields)
+
+
+CRC = {"sensor": "frame", "axis": "crc", "kind": "crc"}
 
 
 def _minimal(**changes):
@@ -166,6 +170,18 @@ CASES = [
     (dict(imus={"i": {"accel": "acc"}}), "imus.i", "missing key(s) frame_id"),
     (dict(imus={"i": {"accel": "acc", "frame_id": "a b"}}), "imus.i.frame_id", "without spaces"),
     (dict(imus={"i-1": {"accel": "acc", "frame_id": "l"}}), "imus.i-1", "not a name"),
+    # the checksum field
+    (dict(fields=[*_minimal()["fields"], {**CRC, "unit": "1"}]), "fields[3].unit", "a crc field has no unit"),
+    (dict(fields=[*_minimal()["fields"], {**CRC, "show": True}]), "fields[3].show", "never shown"),
+    (dict(fields=[*_minimal()["fields"], {**CRC, "colour": "red"}]), "fields[3]", "unknown key(s) colour"),
+    (dict(fields=[*_minimal()["fields"], {**CRC, "log": "no"}]), "fields[3].log", "true or false"),
+    (dict(fields=[*_minimal()["fields"], {"kind": "crc", "sensor": "frame"}]), "fields[3]", "missing key(s) axis"),
+    (dict(fields=[CRC, *_minimal()["fields"]]), "fields[0].kind", "must be the last field (fields[3])"),
+    (dict(fields=[*_minimal()["fields"], CRC, {**CRC, "axis": "crc2"}]), "fields[3].kind",
+     "there may be only one"),
+    (dict(fields=[*_minimal()["fields"], CRC], triads={"acc": {"kind": "accel", "x": "a.x", "y": "a.y",
+                                                                "z": "frame.crc"}}),
+     "triads.acc.z", "field frame.crc is crc, the triad is accel"),
 ]
 
 
@@ -185,3 +201,27 @@ def test_refuses_an_accel_triad_as_gyro(tmp_path):
     data["triads"]["gyr"] = {"kind": "gyro", "x": "g.x", "y": "g.y", "z": "g.z"}
     data["imus"]["i"]["accel"] = "gyr"
     _refuse(data, "imus.i.accel", "triad gyr is gyro, expected accel", tmp_path)
+
+
+def test_crc16_is_ccitt_false():
+    assert crc16(b"123456789") == CHECK == 0x29B1
+    assert crc16(b"") == 0xFFFF
+    assert crc16(b"56789", crc16(b"1234")) == CHECK  # continues a running CRC
+
+
+def test_scc4_crc_is_scc4_with_a_checksum():
+    plain, layout = load_layout(LAYOUTS / "scc4.yaml"), load_layout(LAYOUTS / "scc4_crc.yaml")
+    assert layout.frame_id == b"SC4C" and layout.frame_length == 124 and layout.header_length == 16
+    assert layout.fields[:-1] == plain.fields
+    crc = layout.crc
+    assert crc is layout.fields[-1] and crc.name == "frame.crc" and crc.kind == "crc" and crc.index == 26
+    assert crc.unit == "" and not crc.show and crc.log
+    assert layout.crc_span == (12, 120)  # from the counter (after 8 x 0xFF + "SC4C") up to the slot
+    assert dict(layout.triads) == dict(plain.triads) and dict(layout.imus) == dict(plain.imus)
+    assert layout.temperature_names() == plain.temperature_names()
+    assert plain.crc is None and plain.crc_span is None
+
+
+def test_a_crc_field_sits_after_every_other_field():
+    layout = parse_layout(yaml.safe_dump(_minimal(fields=[*_minimal()["fields"], {**CRC, "show": False}])))
+    assert layout.frame_length == 8 + 2 + 4 + 16 and layout.crc_span == (10, 26)

@@ -1,11 +1,14 @@
 """Streaming decoder (and encoder) of the sensor unit's frames: bytes in, frames with counter and values out."""
 
+import binascii
 import struct
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
+from autocal_core.crc import INIT as CRC_INIT
+from autocal_core.crc import crc16, seal_rows, slot_bytes
 from autocal_core.layout import SYNC
 
 # Values at or beyond 2^127 are refused like non-finite ones: a frame cut short by the next frame's
@@ -37,17 +40,25 @@ class DecoderStats:
     frames: int = 0  # frames decoded and handed out
     lost_frames: int = 0  # frames missing from the counter sequence (never arrived, or arrived damaged)
     resyncs: int = 0  # times bytes had to be skipped to find a frame start again (after the first frame)
-    rejected_frames: int = 0  # sync + ID found, but non-finite, counter no sample number, or length unproven
+    rejected_frames: int = 0  # sync + ID found, but non-finite, counter no sample number, length unproven or CRC wrong
+    crc_failures: int = 0  # of rejected_frames: a layout with a crc field, and the frame's CRC did not match
     skipped_bytes: int = 0  # bytes that belonged to no frame
     counter_resets: int = 0  # the counter started again from a lower value (the unit restarted)
 
 
 def encode_frame(layout, counter, values):
-    """One frame on the wire: 8 x 0xFF, the layout's ID, float32 LE counter, then float32 LE values."""
+    """One frame on the wire: 8 x 0xFF, the layout's ID, float32 LE counter, then float32 LE values.
+
+    With a crc field its value is ignored: the encoder writes the CRC of the frame into its slot.
+    """
     values = tuple(values)
     if len(values) != len(layout.fields):
         raise ValueError(f"layout {layout.path} has {len(layout.fields)} fields, got {len(values)} values")
-    return SYNC + layout.frame_id + struct.pack(f"<{1 + len(values)}f", counter, *values)
+    frame = SYNC + layout.frame_id + struct.pack(f"<{1 + len(values)}f", counter, *values)
+    if layout.crc_span is None:
+        return frame
+    start, end = layout.crc_span
+    return frame[:end] + slot_bytes(crc16(frame[start:end]))
 
 
 def encode_frames(layout, counters, values):
@@ -60,6 +71,8 @@ def encode_frames(layout, counters, values):
     rows = np.empty((len(counters), layout.frame_length), dtype=np.uint8)
     rows[:, :len(head)] = head
     rows[:, len(head):] = np.hstack([counters, values]).view(np.uint8)
+    if layout.crc_span is not None:
+        seal_rows(layout, rows)
     return rows.tobytes()
 
 
@@ -67,7 +80,8 @@ class FrameDecoder:
     """Finds frames in any byte stream, split anywhere; never raises on any input.
 
     A frame starts at 8 x 0xFF followed by the layout's ID. A candidate is rejected when any of its
-    values is non-finite (or >= 2^127) or its counter is not a non-negative integer. With
+    values is non-finite (or >= 2^127) or its counter is not a non-negative integer, or, when the
+    layout has a crc field, its CRC does not match (counted in crc_failures too). With
     confirm_length (the default) a frame is handed out only once its length is proven: the next sync
     follows it directly or after 0xFF bytes only, or the line fell silent right after it (idle()); a
     frame followed by other bytes may have been cut short and padded by them, and is rejected.
@@ -84,6 +98,7 @@ class FrameDecoder:
         self._floats = len(layout.fields) + 1
         self._byte_offsets = np.arange(4 * self._floats) + self._value_offset
         self._struct = struct.Struct(f"<{self._floats}f")
+        self._crc_span = layout.crc_span  # None: no checksum to check
         self._buffer = b""
         self._last = None  # counter of the last frame handed out
         self._pending = None  # a frame held because its counter did not follow _last
@@ -93,7 +108,8 @@ class FrameDecoder:
         self._waiting = False  # a complete frame starts the buffer, waiting for what follows it
         self._waiting_time = None  # when its last byte came
         self._batch = BATCH
-        self._n = dict(frames=0, lost_frames=0, resyncs=0, rejected_frames=0, skipped_bytes=0, counter_resets=0)
+        self._n = dict(frames=0, lost_frames=0, resyncs=0, rejected_frames=0, crc_failures=0, skipped_bytes=0,
+                       counter_resets=0)
 
     @property
     def stats(self):
@@ -158,7 +174,7 @@ class FrameDecoder:
                      self._grace_end, self._waiting)
             starts, next_pos, complete = self._scan(buf, pos, self._batch, at_idle)
             if starts:
-                counters, rows, consecutive, bad = self._check(buf, starts)
+                counters, rows, consecutive, bad, crc_bad = self._check(buf, starts)
                 times = [receive_time] * len(counters)
                 if starts[0] == 0 and times:
                     times[0] = first_time
@@ -171,6 +187,7 @@ class FrameDecoder:
                         self._sequence(counters, rows, consecutive, times, out)
                     # Not a frame after all: look for the next start from the byte after its sync.
                     n["rejected_frames"] += 1
+                    n["crc_failures"] += crc_bad
                     pos = starts[bad] + 1
                     self._grace_end = starts[bad] + self._length
                     self._waiting = False
@@ -262,23 +279,29 @@ class FrameDecoder:
             self._discarding = True
 
     def _check(self, buf, starts):
-        """Decodes candidates: (counters, value rows, consecutive?, index of the first non-frame or None)."""
+        """Decodes candidates: (counters, value rows, consecutive?, index of the first non-frame or None,
+        whether that one failed its CRC)."""
         count = len(starts)
+        crc_span = self._crc_span
         if count <= SMALL:
             # A read of a few frames (the live case): struct is cheaper than setting up numpy.
             unpack, offset, length = self._struct.unpack_from, self._value_offset, self._length
             counters, rows = [], []
+            view = memoryview(buf) if crc_span else None
             for i, s in enumerate(starts):
+                if crc_span and view[s + crc_span[1]:s + length] != slot_bytes(
+                        binascii.crc_hqx(view[s + crc_span[0]:s + crc_span[1]], CRC_INIT)):
+                    return counters, rows, False, i, True
                 # The top byte of every float (LE): a value is non-finite or >= 2^127 exactly when its
                 # exponent is 254 or 255, that is when the top byte's low seven bits are all ones.
                 tops = buf[s + offset + 3:s + length:4]
                 floats = unpack(buf, s + offset)
                 c = floats[0]
                 if b"\x7f" in tops or b"\xff" in tops or c < 0 or c != int(c):
-                    return counters, rows, False, i
+                    return counters, rows, False, i, False
                 counters.append(int(c))
                 rows.append(floats[1:])
-            return counters, rows, counters == list(range(counters[0], counters[0] + count)), None
+            return counters, rows, counters == list(range(counters[0], counters[0] + count)), None, False
         if starts[-1] - starts[0] == (count - 1) * self._length:
             # Back-to-back frames (the normal case): a strided view, no copy.
             block = np.ndarray((count, self._floats), dtype="<f4", buffer=buf,
@@ -289,12 +312,22 @@ class FrameDecoder:
         column = block[:, 0]
         with np.errstate(all="ignore"):  # NaN and inf are expected input here, not a numerical accident
             ok = (np.abs(block) < VALUE_LIMIT).all(axis=1) & (column >= 0) & (column == np.floor(column))
+        crc_ok = self._crc_matches(buf, starts, block) if crc_span else None
+        if crc_ok is not None:
+            ok &= crc_ok
         bad = None if ok.all() else int(np.argmin(ok))
+        crc_bad = bad is not None and crc_ok is not None and not crc_ok[bad]
         if bad is not None:
             block, column = block[:bad], column[:bad]
         consecutive = bool((np.diff(column) == 1).all())
         rows = list(map(tuple, block[:, 1:].tolist()))
-        return column.astype(np.int64).tolist(), rows, consecutive, bad
+        return column.astype(np.int64).tolist(), rows, consecutive, bad, crc_bad
+
+    def _crc_matches(self, buf, starts, block):
+        """Per candidate: does its crc slot (the block's last column) hold the CRC of its covered bytes, bit for bit?"""
+        view, (a, b) = memoryview(buf), self._crc_span
+        crcs = np.array([binascii.crc_hqx(view[s + a:s + b], CRC_INIT) for s in starts], dtype="<f4")
+        return block[:, -1].view("<u4") == crcs.view("<u4")
 
     def _sequence(self, counters, rows, consecutive, times, out):
         """Hands out frames in counter order, counting gaps, holding a frame whose counter jumped."""

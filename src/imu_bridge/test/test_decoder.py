@@ -9,8 +9,9 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from imu_bridge.decoder import FrameDecoder, encode_frame, encode_frames
+from autocal_core.crc import crc16, frame_crc_ok
 from autocal_core.layout import SYNC, load_layout, parse_layout
+from imu_bridge.decoder import FrameDecoder, encode_frame, encode_frames
 
 LAYOUTS = pathlib.Path(__file__).resolve().parents[2] / "autocal_core" / "layouts"
 SCC4 = load_layout(LAYOUTS / "scc4.yaml")
@@ -26,7 +27,21 @@ fields:
 triads: {acc: {kind: accel, x: a.x, y: a.y, z: a.z}}
 imus: {i: {accel: acc, frame_id: i_link}}
 """)
-LAYOUT_CHOICE = st.sampled_from([SCC4, SIX, ODD])
+SCC4_CRC = load_layout(LAYOUTS / "scc4_crc.yaml")
+# A checksum behind an odd-length ID: the covered bytes and the slot are not 4-byte aligned.
+ODD_CRC = parse_layout("""
+frame_id: XYC
+rate_hz: 100
+fields:
+  - {sensor: a, axis: x, kind: accel, unit: g}
+  - {sensor: a, axis: y, kind: accel, unit: g}
+  - {sensor: a, axis: z, kind: accel, unit: g}
+  - {sensor: frame, axis: crc, kind: crc}
+triads: {acc: {kind: accel, x: a.x, y: a.y, z: a.z}}
+imus: {i: {accel: acc, frame_id: i_link}}
+""")
+CRC_LAYOUTS = [SCC4_CRC, ODD_CRC]
+LAYOUT_CHOICE = st.sampled_from([SCC4, SIX, ODD, *CRC_LAYOUTS])
 
 # Sensor values: any float32 below 2^127 in magnitude (larger ones are refused as the mark of a cut frame).
 VALUE = st.floats(min_value=-2.0 ** 126, max_value=2.0 ** 126, width=32, allow_nan=False)
@@ -257,7 +272,7 @@ def proven_by_what_follows(layout, data, end):
 
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(layout=LAYOUT_CHOICE, first=st.integers(0, 10 ** 6), segments=st.lists(SEGMENT, min_size=20, max_size=120),
-       values=st.lists(VALUE, min_size=26, max_size=26), cuts=st.lists(st.integers(0, 10 ** 5), max_size=30),
+       values=st.lists(VALUE, min_size=27, max_size=27), cuts=st.lists(st.integers(0, 10 ** 5), max_size=30),
        seed=st.integers(0, 2 ** 32 - 1), confirm=st.booleans())
 def test_every_intact_frame_decoded_once_and_lost_frames_exact(layout, first, segments, values, cuts, seed, confirm):
     """Frames sent intact come out exactly once with exact values; lost = frames missing between them.
@@ -279,6 +294,8 @@ def test_every_intact_frame_decoded_once_and_lost_frames_exact(layout, first, se
             continue
         row = f32(np.roll(values[:n], counter) * rng.uniform(0.5, 1.0))
         frame = encode_frame(layout, counter, row)
+        if layout.crc:  # the encoder wrote the CRC in the crc field's place
+            row = row[:-1] + struct.unpack("<f", frame[-4:])
         piece = b""
         if kind == "intact":
             piece = frame
@@ -310,3 +327,94 @@ def test_every_intact_frame_decoded_once_and_lost_frames_exact(layout, first, se
     expected_lost = expected[-1][0] - expected[0][0] + 1 - len(expected) if expected else 0
     assert decoder.stats.lost_frames == expected_lost
     assert decoder.stats.frames == len(expected)
+
+
+# --- the frame checksum (layouts with a crc field) ------------------------------------------------
+
+def test_encode_frame_writes_the_crc_of_counter_and_fields_into_the_last_slot():
+    values = [float(i) / 4 for i in range(27)]
+    frame = encode_frame(SCC4_CRC, 7, values)
+    assert len(frame) == SCC4_CRC.frame_length == 124 and frame[8:12] == b"SC4C"
+    assert SCC4_CRC.crc_span == (12, 120)
+    crc = crc16(frame[12:120])
+    assert frame[120:] == struct.pack("<f", float(crc)) and frame_crc_ok(SCC4_CRC, frame)
+    assert frame[:120] == encode_frame(SCC4, 7, values[:26])[:8] + b"SC4C" + encode_frame(SCC4, 7, values[:26])[12:]
+    assert encode_frames(SCC4_CRC, [7, 8], [values, values]) == frame + encode_frame(SCC4_CRC, 8, values)
+    (decoded,) = decode_all(SCC4_CRC, [frame])[1]
+    assert decoded.counter == 7 and decoded.values == tuple(values[:26]) + (float(crc),)
+
+
+def test_a_wrong_crc_is_dropped_and_counted_and_the_stream_goes_on():
+    frames = [encode_frame(SCC4_CRC, c, [1.0] * 27) for c in range(4)]
+    damaged = bytearray(frames[1])
+    damaged[40] ^= 0x01  # gyro3.rate's lowest mantissa bit: still a plausible value
+    decoder, out = decode_all(SCC4_CRC, [frames[0] + bytes(damaged) + frames[2] + frames[3]])
+    assert [f.counter for f in out] == [0, 2, 3]
+    stats = decoder.stats
+    assert stats.crc_failures == 1 and stats.rejected_frames == 1 and stats.lost_frames == 1
+    # The same flip without a checksum goes through: what the crc field is for.
+    plain = [encode_frame(SCC4, c, [1.0] * 26) for c in range(3)]
+    hidden = bytearray(plain[1])
+    hidden[40] ^= 0x01
+    assert len(decode_all(SCC4, [plain[0] + bytes(hidden) + plain[2]])[1]) == 3
+
+
+def test_negative_zero_in_the_slot_is_no_crc_of_zero():
+    """The slot is compared bit for bit: -0.0 == 0.0 as floats, but it is not the encoder's 0."""
+    base = encode_frame(ODD_CRC, 0, [0.0] * 4)
+    # A frame whose CRC is 0 (one in 65536 counters; found by search, the same every run).
+    frame = next(f for f in (encode_frame(ODD_CRC, c, [0.0] * 4) for c in range(1, 1 << 20))
+                 if f[-4:] == struct.pack("<f", 0.0))
+    flipped = frame[:-1] + bytes([frame[-1] ^ 0x80])
+    assert struct.unpack("<f", flipped[-4:])[0] == 0.0
+    decoder, out = decode_all(ODD_CRC, [base + flipped])
+    assert [f.counter for f in out] == [0] and decoder.stats.crc_failures == 1
+
+
+def _damage_stream(layout, values, count, victim, position, mask):
+    frames = [encode_frame(layout, c, f32(np.roll(values[:len(layout.fields)], c))) for c in range(count)]
+    damaged = bytearray(frames[victim])
+    damaged[position] ^= mask
+    frames[victim] = bytes(damaged)
+    return frames
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(layout=st.sampled_from(CRC_LAYOUTS), values=st.lists(VALUE, min_size=27, max_size=27),
+       count=st.integers(2, 12), victim=st.integers(0, 11), where=st.integers(0, 10 ** 6),
+       flip=st.one_of(st.integers(0, 7).map(lambda b: 1 << b), st.integers(1, 255)),
+       cuts=st.lists(st.integers(0, 10 ** 4), max_size=10), confirm=st.booleans())
+def test_any_flipped_bit_or_byte_under_the_crc_is_detected_dropped_and_counted(
+        layout, values, count, victim, where, flip, cuts, confirm):
+    """One bit (or one byte XORed with any non-zero value) anywhere from the counter to the end of
+    the crc slot: that frame is never handed out and counted as a CRC failure; every other frame
+    comes out exactly once with exact values."""
+    victim %= count
+    start, _ = layout.crc_span
+    position = start + where % (layout.frame_length - start)
+    frames = _damage_stream(layout, values, count, victim, position, flip)
+    data = b"".join(frames)
+    pattern = SYNC + layout.frame_id
+    assume(data.count(pattern) == count)  # the flip formed no extra frame start
+    decoder, out = decode_all(layout, split(data, cuts), confirm_length=confirm)
+    expected = [c for c in range(count) if c != victim]
+    assert [f.counter for f in out] == expected
+    for f in out:
+        assert encode_frame(layout, f.counter, f.values) == frames[f.counter]
+    stats = decoder.stats
+    assert stats.crc_failures == 1 and stats.rejected_frames == 1
+    assert stats.lost_frames == (1 if 0 < victim < count - 1 else 0)
+
+
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(layout=st.sampled_from(CRC_LAYOUTS), values=st.lists(VALUE, min_size=27, max_size=27),
+       count=st.integers(1, 12), cuts=st.lists(st.integers(0, 10 ** 4), max_size=10), confirm=st.booleans())
+def test_valid_crc_frames_all_pass(layout, values, count, cuts, confirm):
+    counters = list(range(100, 100 + count))
+    rows = [f32(np.roll(values[:len(layout.fields)], c)) for c in counters]
+    data = encode_frames(layout, counters, rows)
+    assert data == b"".join(encode_frame(layout, c, r) for c, r in zip(counters, rows))
+    decoder, out = decode_all(layout, split(data, cuts), confirm_length=confirm)
+    assert [f.counter for f in out] == counters
+    assert all(frame_crc_ok(layout, encode_frame(layout, f.counter, f.values)) for f in out)
+    assert decoder.stats.crc_failures == 0 and decoder.stats.rejected_frames == 0
