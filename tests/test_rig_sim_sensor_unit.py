@@ -1,5 +1,6 @@
 """The simulated sensor unit: physics against autocal_core.kinematics, the error model and its exact corrections, the firmware chain, and the stream over its pty."""
 
+import binascii
 import copy
 import pathlib
 import struct
@@ -157,7 +158,7 @@ def test_bad_error_models_name_file_entry_and_reason(scc4, edit, entry, words):
 
 
 def test_shipped_models_load_for_both_layouts_and_draws_are_seeded():
-    for name in ("scc4", "six_dof"):
+    for name in ("scc4", "six_dof", "scc4_crc"):
         layout = load_layout(LAYOUTS / f"{name}.yaml")
         one = load_error_model(MODELS / f"error_model_{name}.yaml", layout, seed=5)
         two = load_error_model(MODELS / f"error_model_{name}.yaml", layout, seed=5)
@@ -396,6 +397,24 @@ def test_six_dof_layout_needs_no_code(tmp_path):
     mean = np.mean(list(frames.values()), axis=0)
     true = sim.model.correction("acc") @ np.r_[mean[:3], 1.0]
     np.testing.assert_allclose(true, [0, 0, 1], atol=0.003)
+
+
+def test_scc4_crc_frames_are_the_scc4_frames_with_their_crc():
+    """Same sensors and seed: the same counter and field bytes, the ID SC4C and a CRC-16/CCITT-FALSE
+    of bytes 12..119 (checked with binascii, independently of autocal_core.crc)."""
+    frames = {}
+    for name in ("scc4", "scc4_crc"):
+        layout = load_layout(LAYOUTS / f"{name}.yaml")
+        model = load_error_model(MODELS / f"error_model_{name}.yaml", layout, seed=3)
+        unit = SensorUnit(layout, model, StaticTable(10, 20), seed=4, start_time=0.0)
+        frames[name] = unit.encode(*unit.frames(30))
+    for plain, checked in zip(frames["scc4"], frames["scc4_crc"]):
+        assert len(plain) == 120 and len(checked) == 124
+        assert checked[:12] == SYNC + b"SC4C" and checked[12:120] == plain[12:120]
+        assert checked[120:] == struct.pack("<f", float(binascii.crc_hqx(checked[12:120], 0xFFFF)))
+    # The simulated rig picks the layout's own error model (error_model_scc4_crc.yaml).
+    sim = SimulatedRig(RigOptions(layout_file=LAYOUTS / "scc4_crc.yaml", seed=2))
+    assert pathlib.Path(sim.model.path).name == "error_model_scc4_crc.yaml" and sim.layout.crc is not None
 
 
 # -- link faults --------------------------------------------------------------------------------------

@@ -358,7 +358,7 @@ class ImuBridge(Node):
             "port": link.port, "port_state": link.state, "last_error": link.last_error,
             "reconnects": link.reconnects, "frame_rate_hz": f"{rate:.2f}", "frames": stats.frames,
             "lost_frames": stats.lost_frames, "resyncs": stats.resyncs, "rejected_frames": stats.rejected_frames,
-            "crc_failures": stats.crc_failures if self.layout.crc else "no crc field",
+            "crc_failures": stats.crc_failures, "checksum": "CRC-16/CCITT-FALSE" if self.layout.crc else "none",
             "skipped_bytes": stats.skipped_bytes, "counter_resets": stats.counter_resets,
             "bytes_read": link.bytes_read, "layout": self.layout.path, "calibration": self.calibration_status,
             "sample_period_s": f"{self.clock_model.period:.9f}",

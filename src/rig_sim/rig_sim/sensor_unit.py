@@ -3,7 +3,8 @@
 Core (no I/O): `SensorUnit(layout, error_model, table, ...)` makes internal samples at the
 model's rate from the table's motion (`table.axis_motion(axis, times, physical=True)`, the
 Esp301Emulator or a `StaticTable`), filters and decimates them into frames, and encodes frames
-(8 x 0xFF, frame_id, float32 LE counter, one float32 LE per field).
+(8 x 0xFF, frame_id, float32 LE counter, one float32 LE per field; a layout's crc field gets the
+frame's CRC-16, autocal_core.crc).
 Emulator: `SensorUnitEmulator(unit, link_path=None, faults=LinkFaults(), truth_file=None)` paces
 the frames in real time (time.monotonic, the ESP301 emulator's clock), writes them to a pty
 (served at link_path as a symlink when given), injects link faults and keeps the truth file.
@@ -20,11 +21,12 @@ import numpy as np
 import yaml
 from scipy.signal import lfilter
 
+from autocal_core.crc import seal_rows
+from autocal_core.layout import SYNC
 from rig_sim.firmware import FirmwareChain
 from rig_sim.physics import TablePhysics
 from rig_sim.pty_link import close_pty, open_pty
 
-SYNC = b"\xff" * 8
 TRUTH_FORMAT = "autocal-rig-truth/1"
 FAULT_KINDS = ("flipped_bytes", "dropped_frames", "truncated_frames", "garbage_inserts", "ff_runs", "reconnects")
 FAULT_LOG_LENGTH = 1000
@@ -182,13 +184,16 @@ class SensorUnit:
         return counters, values
 
     def encode(self, counters, values):
-        """Frames on the wire, one bytes object per frame."""
+        """Frames on the wire, one bytes object per frame (the crc field's value is replaced by the CRC)."""
         body = np.empty((len(counters), 1 + self.field_count), dtype="<f4")
         body[:, 0] = counters
         body[:, 1:] = values
-        size = body.shape[1] * 4
-        raw = body.tobytes()
-        return [self.header + raw[i * size:(i + 1) * size] for i in range(len(counters))]
+        rows = np.empty((len(counters), self.layout.frame_length), dtype=np.uint8)
+        rows[:, :len(self.header)] = np.frombuffer(self.header, dtype=np.uint8)
+        rows[:, len(self.header):] = body.view(np.uint8)
+        if self.layout.crc_span is not None:
+            seal_rows(self.layout, rows)
+        return [row.tobytes() for row in rows]
 
 
 class SensorUnitEmulator:

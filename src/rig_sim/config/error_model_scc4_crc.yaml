@@ -1,0 +1,102 @@
+# Error model of the reference sensor unit with frame checksums (layout scc4_crc.yaml): the
+# sensors of error_model_scc4.yaml (the layout adds only the crc field, which no sensor feeds),
+# four Murata SCC1300 modules
+# (1, 2, 4: SCC1300-D02; 3: SCC1300-D04), each one X-axis gyro plus a three-axis accelerometer,
+# mounted on an angle bracket so that the gyros sense the unit's x, y, y, z.
+# Schema (rig_sim.error_model): parameters a sensor does not give are drawn, with the seed, from
+# N(0, draw.<kind>.<parameter>); units: g and deg/s, scale and scale_tc relative, angles in rad.
+format: autocal-error-model/1
+layout: SC4C                      # the layout's frame_id, checked at load
+firmware:                         # the BeagleBone's chain (SYSTEM.md section 4)
+  internal_rate_hz: 500
+  decimation: 10                  # averaging 10 samples: 50 Hz frames
+  filter_cutoff_hz: 5.0           # 2nd-order Butterworth, well below 25 Hz (SENSOR-AND-FIRMWARE.md)
+temperature:                      # the unit's temperature since start (no thermal chamber: constant)
+  start_c: 25.0
+  reference_c: 25.0               # bias and scale are the drawn values at this temperature
+  drift_c_per_h: 0.0
+  amplitude_c: 0.0
+  period_s: 600.0
+models:                           # datasheet figures: SYSTEM.md section 4, LSB from SENSOR-AND-FIRMWARE.md
+  SCC1300-D02:
+    accel: {range: 2.0, counts_per_unit: 1800, noise_rms: 0.003}   # g, LSB/g, g RMS per sample
+    gyro: {range: 100.0, counts_per_unit: 50, noise_rms: 0.06}     # deg/s, LSB/(deg/s), deg/s RMS
+  SCC1300-D04:
+    accel: {range: 6.0, counts_per_unit: 650, noise_rms: 0.005}
+    gyro: {range: 300.0, counts_per_unit: 18, noise_rms: 0.14}
+draw:                             # standard deviations of the drawn parameters
+  accel: {bias: 0.02, scale: 0.01, misalignment: 0.005, bias_tc: 0.0001, scale_tc: 0.00005}
+  gyro: {bias: 0.5, scale: 0.01, misalignment: 0.005, bias_tc: 0.005, scale_tc: 0.00005}
+sensors:
+  # mounting: the unit axis each module axis (x, y, z) points along. bias_instability: a
+  # first-order Gauss-Markov bias (steady sigma, correlation time), starting at 0 so the truth
+  # holds at start; about 1 deg/h for the gyros.
+  gyro1:
+    kind: gyro
+    model: SCC1300-D02
+    channels: {x: gyro1.rate}
+    temperature: gyro1.temp
+    temperature_offset_c: 1.5     # self-heating of the module
+    mounting: [+x, +y, +z]
+    bias_instability: {sigma: 0.0003, tau_s: 600.0}
+  gyro2:
+    kind: gyro
+    model: SCC1300-D02
+    channels: {x: gyro2.rate}
+    temperature: gyro2.temp
+    temperature_offset_c: 1.2
+    mounting: [+y, -x, +z]
+    bias_instability: {sigma: 0.0003, tau_s: 600.0}
+  gyro3:
+    kind: gyro
+    model: SCC1300-D04
+    channels: {x: gyro3.rate}
+    temperature: gyro3.temp
+    temperature_offset_c: 1.8
+    mounting: [+y, +z, +x]
+    bias_instability: {sigma: 0.0005, tau_s: 600.0}
+  gyro4:
+    kind: gyro
+    model: SCC1300-D02
+    channels: {x: gyro4.rate}
+    temperature: gyro4.temp
+    temperature_offset_c: 1.4
+    mounting: [+z, +x, +y]
+    bias_instability: {sigma: 0.0003, tau_s: 600.0}
+    # g_sensitivity: [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]   # deg/s per g, optional
+  acc1:
+    kind: accel
+    model: SCC1300-D02
+    channels: {x: acc1.x, y: acc1.y, z: acc1.z}
+    temperature: acc1.temp
+    temperature_offset_c: 1.5
+    mounting: [+x, +y, +z]        # same module as gyro1
+    lever_arm_m: [0.02, 0.02, 0.03]
+    bias_instability: {sigma: 0.00001, tau_s: 600.0}
+  acc2:
+    kind: accel
+    model: SCC1300-D02
+    channels: {x: acc2.x, y: acc2.y, z: acc2.z}
+    temperature: acc2.temp
+    temperature_offset_c: 1.2
+    mounting: [+y, -x, +z]        # a 90-degree turn about z
+    lever_arm_m: [-0.02, 0.02, 0.03]
+    bias_instability: {sigma: 0.00001, tau_s: 600.0}
+  acc3:
+    kind: accel
+    model: SCC1300-D04
+    channels: {x: acc3.x, y: acc3.y, z: acc3.z}
+    temperature: acc3.temp
+    temperature_offset_c: 1.8
+    mounting: [+y, +z, +x]
+    lever_arm_m: [-0.02, -0.02, 0.03]
+    bias_instability: {sigma: 0.00002, tau_s: 600.0}
+  acc4:
+    kind: accel
+    model: SCC1300-D02
+    channels: {x: acc4.x, y: acc4.y, z: acc4.z}
+    temperature: acc4.temp
+    temperature_offset_c: 1.4
+    mounting: [+z, +x, +y]
+    lever_arm_m: [0.02, -0.02, 0.03]
+    bias_instability: {sigma: 0.00001, tau_s: 600.0}
