@@ -19,6 +19,7 @@ import reference  # noqa: E402
 from calib_solver import calconsts as constants  # noqa: E402
 from autocal_core.calibration import Calibration, load  # noqa: E402
 from imu_bridge.decoder import FrameDecoder, encode_frames  # noqa: E402
+from autocal_core.crc import crc16, frame_crc_ok  # noqa: E402
 from autocal_core.layout import load_layout  # noqa: E402
 
 CUTOFF_HZ = 5.0  # tools/make_vectors.py
@@ -40,7 +41,7 @@ def decode_all(layout, data):
     return frames + decoder.flush(), decoder.stats
 
 
-@pytest.mark.parametrize("name", ["scc4", "six_dof"])
+@pytest.mark.parametrize("name", ["scc4", "six_dof", "scc4_crc"])
 def test_decoder_reads_the_encoder_vectors_back_exactly(name):
     layout = load_layout(LAYOUTS / f"{name}.yaml")
     header, rows = read_table(VECTORS / f"encoder_{name}.csv")
@@ -56,13 +57,55 @@ def test_decoder_reads_the_encoder_vectors_back_exactly(name):
         assert got == [int(x, 16) for x in row[1:]]
 
 
-@pytest.mark.parametrize("name", ["scc4", "six_dof"])
+@pytest.mark.parametrize("name", ["scc4", "six_dof", "scc4_crc"])
 def test_bridge_encoder_writes_the_same_bytes(name):
     layout = load_layout(LAYOUTS / f"{name}.yaml")
     _, rows = read_table(VECTORS / f"encoder_{name}.csv")
     counters = [int(r[0]) for r in rows]
     values = np.array([[int(x, 16) for x in r[1:]] for r in rows], dtype="<u4").view("<f4")
     assert encode_frames(layout, counters, values) == (VECTORS / f"encoder_{name}.bin").read_bytes()
+
+
+def test_the_crc_vectors_hold_the_crc_of_python_and_of_c():
+    """encoder_scc4_crc: make_vectors.py's CRC (binascii) = autocal_core.crc's = what the C
+    encoder wrote (ctest firmware_vectors compares its fw_frame_seal bytes with the same .bin)."""
+    layout = load_layout(LAYOUTS / "scc4_crc.yaml")
+    data = (VECTORS / "encoder_scc4_crc.bin").read_bytes()
+    frames = [data[i:i + layout.frame_length] for i in range(0, len(data), layout.frame_length)]
+    assert len(frames) >= 5
+    for frame in frames:
+        assert frame_crc_ok(layout, frame)
+        assert struct.unpack("<f", frame[-4:])[0] == crc16(frame[12:120])
+
+
+def test_fw_host_sends_frames_whose_crc_the_bridge_accepts(tmp_path):
+    """The C unit with the scc4_crc layout: every frame's CRC checks in the bridge's decoder, and a
+    flipped byte in any of them is caught."""
+    layout = load_layout(LAYOUTS / "scc4_crc.yaml")
+    out = tmp_path / "frames.bin"
+    subprocess.run([str(HOST_BUILD / "fw_host"), "--layout", "scc4_crc", "--sim", "--frames", "20",
+                    "--output", str(out)], check=True, timeout=60, capture_output=True)
+    data = out.read_bytes()
+    frames, stats = decode_all(layout, data)
+    assert [f.counter for f in frames] == list(range(20)) and stats.rejected_frames == 0
+    damaged = bytearray(data)
+    damaged[5 * layout.frame_length + 60] ^= 0x04
+    frames, stats = decode_all(layout, bytes(damaged))
+    assert [f.counter for f in frames] == [c for c in range(20) if c != 5]
+    assert stats.crc_failures == 1
+
+    # From samples (the scc4 samples file: scc4_crc's fields but its crc): the scc4 frames plus the CRC.
+    outputs = {}
+    for name in ("scc4", "scc4_crc"):
+        outputs[name] = tmp_path / f"{name}.bin"
+        subprocess.run([str(HOST_BUILD / "fw_host"), "--layout", name, "--input",
+                        str(VECTORS / "pipeline_scc4_samples.csv"), "--comp", "off", "--output",
+                        str(outputs[name])], check=True, timeout=60, capture_output=True)
+    plain, checked = outputs["scc4"].read_bytes(), outputs["scc4_crc"].read_bytes()
+    assert len(plain) // 120 == len(checked) // 124 == 40
+    for k in range(40):
+        a, b = plain[120 * k:120 * (k + 1)], checked[124 * k:124 * (k + 1)]
+        assert b[12:120] == a[12:120] and frame_crc_ok(layout, b)
 
 
 def samples_and_layout():

@@ -218,6 +218,35 @@ static void test_six_dof_frames(void **state)
     assert_float_equal(value(l, "acc.z"), 1.0f, 0.0f);
 }
 
+static void test_scc4_crc_frames_carry_their_crc(void **state)
+{
+    (void)state;
+    fx_t *f = &fx;
+    memset(f, 0, sizeof *f);
+    const fw_layout_t *l = fw_layout_find("scc4_crc");
+    assert_non_null(l);
+    assert_true(l->crc);
+    assert_int_equal(l->fields[l->field_count - 1].source, FW_SRC_CRC);
+    scc_variant_t v[FW_MAX_MODULES];
+    for (unsigned m = 0; m < l->module_count; m++)
+        v[m] = (scc_variant_t)l->modules[m].variant;
+    sim_init(&f->sim, l->module_count, v);
+    f->sim.m[1].rate_dps = -7.0;
+    fw_config_t cfg = {l, FW_TICK_HZ, 5.0f, FW_COMP_AFTER_FILTER, cal_triads, CAL_TRIAD_COUNT, sink, f};
+    assert_int_equal(fw_unit_init(&f->unit, &cfg), FW_UNIT_OK);
+    assert_int_equal(fw_unit_attach(&f->unit, &f->sim.bus), 0);
+    for (unsigned k = 0; k < 3; k++) {
+        tick(10);
+        assert_int_equal(f->last_len, 124);
+        assert_int_equal(l->frame_length, 124);
+        assert_memory_equal(f->last + 8, "SC4C", 4);
+        assert_float_equal(counter(l), (float)k, 0.0f);
+        assert_float_equal(value(l, "gyro2.rate"), -7.0f, 1e-5f);
+        /* The slot holds the CRC of bytes 12..119 (counter and fields), as an exact float. */
+        assert_float_equal(value(l, "frame.crc"), (float)fw_crc16(f->last + 12, 108, FW_CRC_INIT), 0.0f);
+    }
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -229,6 +258,7 @@ int main(void)
         cmocka_unit_test_setup(test_run_time_commands, setup_scc4),
         cmocka_unit_test_setup(test_configuration_errors, setup_scc4),
         cmocka_unit_test(test_six_dof_frames),
+        cmocka_unit_test(test_scc4_crc_frames_carry_their_crc),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

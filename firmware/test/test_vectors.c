@@ -71,6 +71,11 @@ static void encoder_vector(const char *name)
         uint8_t mine[FW_MAX_FRAME], expected[FW_MAX_FRAME];
         size_t n = fw_frame_encode(mine, sizeof mine, l->frame_id, l->frame_id_len, counter, values, l->field_count);
         assert_int_equal(n, l->frame_length);
+        if (l->crc) {
+            /* The C CRC over the C encoder's bytes equals the CRC make_vectors.py computed (binascii). */
+            memset(mine + n - 4, 0, 4);
+            assert_int_equal(fw_frame_seal(mine, n, l->frame_id_len), 0);
+        }
         assert_int_equal(fread(expected, 1, n, bin), n);
         assert_memory_equal(mine, expected, n);
         rows++;
@@ -91,6 +96,12 @@ static void test_encoder_bytes_six_dof(void **state)
 {
     (void)state;
     encoder_vector("six_dof");
+}
+
+static void test_encoder_bytes_scc4_crc(void **state)
+{
+    (void)state;
+    encoder_vector("scc4_crc");
 }
 
 /* Rows of floats after a header of the layout's field names. */
@@ -190,6 +201,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_encoder_bytes_scc4),
         cmocka_unit_test(test_encoder_bytes_six_dof),
+        cmocka_unit_test(test_encoder_bytes_scc4_crc),
         cmocka_unit_test(test_pipeline_without_compensation),
         cmocka_unit_test(test_pipeline_compensated_before_the_filter),
         cmocka_unit_test(test_pipeline_compensated_after_the_filter),

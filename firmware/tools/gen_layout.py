@@ -23,7 +23,8 @@ CHANNELS = {  # module channel -> (C source, field kind it must feed)
     "accel_temp": ("FW_SRC_ACCEL_TEMP", "temp"),
 }
 SPECIAL = {"status": "FW_SRC_STATUS", "zero": "FW_SRC_ZERO"}
-KIND = {"accel": "FW_KIND_ACCEL", "gyro": "FW_KIND_GYRO", "temp": "FW_KIND_TEMP", "other": "FW_KIND_OTHER"}
+KIND = {"accel": "FW_KIND_ACCEL", "gyro": "FW_KIND_GYRO", "temp": "FW_KIND_TEMP", "other": "FW_KIND_OTHER",
+        "crc": "FW_KIND_CRC"}
 # Limits of fw/layout.h.
 MAX_FIELDS, MAX_TRIADS, MAX_MODULES, MAX_FRAME_ID = 32, 8, 8, 16
 
@@ -68,13 +69,21 @@ def load_board(path, layouts_dir=LAYOUTS):
     fields = data["fields"]
     if not isinstance(fields, dict):
         raise BoardError(path, "fields", "must be a mapping of field name -> module.channel, status or zero")
-    missing = [f.name for f in layout.fields if f.name not in fields]
+    crc = layout.crc
+    if crc is not None and crc.name in fields:
+        raise BoardError(path, f"fields.{crc.name}", "is the frame's checksum, written by the firmware, "
+                                                     "not wired: remove it")
+    wired = [f for f in layout.fields if f is not crc]
+    missing = [f.name for f in wired if f.name not in fields]
     extra = [k for k in fields if k not in layout.field_names]
     if missing or extra:
-        raise BoardError(path, "fields", f"must map every field of {layout_path} exactly once; "
+        raise BoardError(path, "fields", f"must map every field of {layout_path} but its crc exactly once; "
                                          f"missing: {', '.join(missing) or '-'}; unknown: {', '.join(extra) or '-'}")
     sources = []
     for f in layout.fields:
+        if f is crc:
+            sources.append(("FW_SRC_CRC", 0))
+            continue
         value, entry = fields[f.name], f"fields.{f.name}"
         if value in SPECIAL:
             if f.kind != "other":
@@ -127,7 +136,7 @@ def render(boards):
         out.append(f"static const fw_layout_t {cid}_layout = {{")
         out.append(f"    {c_string(name)}, {cid}_frame_id, {len(layout.frame_id)}, {float(layout.rate_hz)!r}f,")
         out.append(f"    {len(layout.fields)}, {cid}_fields, {len(layout.triads)}, {cid}_triads,")
-        out.append(f"    {len(mods)}, {cid}_modules, {layout.frame_length}}};")
+        out.append(f"    {len(mods)}, {cid}_modules, {layout.frame_length}, {1 if layout.crc else 0}}};")
         out.append("")
     out.append("const fw_layout_t *const fw_layouts[] = {" + ", ".join(f"&{n}_layout" for n in names) + "};")
     out.append(f"const size_t fw_layout_count = {len(names)};")

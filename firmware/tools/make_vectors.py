@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """Writes the shared test vectors of firmware/test/vectors (run once; the files are committed)."""
 
+import binascii
 import pathlib
 import struct
 import sys
@@ -27,7 +28,10 @@ def bits(x):
 
 
 def encoder_vector(name, rng):
-    """Frames of edge-case float32 values (all finite and below 2^127: what the bridge accepts)."""
+    """Frames of edge-case float32 values (all finite and below 2^127: what the bridge accepts).
+
+    A layout with a crc field gets its CRC-16/CCITT-FALSE (binascii.crc_hqx, init 0xFFFF) in the
+    last column, computed here independently of the encoders it checks."""
     layout = load_layout(LAYOUTS / f"{name}.yaml")
     n = len(layout.fields)
     special = [0.0, -0.0, 1.0, -1.0, 1e-45, -1e-45, 1.17549435e-38, 3.4e-39, 1.7014117e38, -1.7014117e38,
@@ -40,7 +44,12 @@ def encoder_vector(name, rng):
         else:
             vals = list(rng.normal(0.0, 10.0 ** rng.integers(-6, 6), n))
         vals = [float(np.float32(v)) for v in vals]
-        rows.append((counter, [bits(v) for v in vals]))
+        b = [bits(v) for v in vals]
+        if layout.crc_span:
+            start, end = layout.crc_span
+            frame = SYNC + layout.frame_id + struct.pack("<f", float(counter)) + struct.pack(f"<{n}I", *b)
+            b[-1] = bits(float(binascii.crc_hqx(frame[start:end], 0xFFFF)))
+        rows.append((counter, b))
     csv = [",".join(["counter", *layout.field_names])]
     blob = b""
     for counter, b in rows:
@@ -89,6 +98,7 @@ def main():
     VECTORS.mkdir(parents=True, exist_ok=True)
     for name in ("scc4", "six_dof"):
         encoder_vector(name, rng)
+    encoder_vector("scc4_crc", np.random.default_rng(20261216))  # its own stream: the others stay as they were
     layout = load_layout(LAYOUTS / "scc4.yaml")
     samples = samples_scc4(layout, rng)
     lines = [",".join(layout.field_names)] + [",".join(fmt(x) for x in row) for row in samples]

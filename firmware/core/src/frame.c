@@ -26,6 +26,26 @@ float fw_get_f32le(const uint8_t *p)
     return v;
 }
 
+uint16_t fw_crc16(const uint8_t *data, size_t len, uint16_t crc)
+{
+    /* Bitwise, MSB first: 8 shifts a byte; a frame of the reference layout is ~110 bytes at 50 Hz. */
+    for (size_t i = 0; i < len; i++) {
+        crc ^= (uint16_t)((unsigned)data[i] << 8);
+        for (int b = 0; b < 8; b++)
+            crc = (crc & 0x8000u) ? (uint16_t)((unsigned)crc << 1 ^ 0x1021u) : (uint16_t)((unsigned)crc << 1);
+    }
+    return crc;
+}
+
+int fw_frame_seal(uint8_t *frame, size_t len, size_t frame_id_len)
+{
+    size_t start = FW_SYNC_LEN + frame_id_len;
+    if (len < start + 8u)
+        return -1;
+    fw_put_f32le(frame + len - 4u, (float)fw_crc16(frame + start, len - 4u - start, FW_CRC_INIT));
+    return 0;
+}
+
 size_t fw_frame_encode(uint8_t *out, size_t cap, const uint8_t *frame_id, size_t frame_id_len,
                        uint32_t counter, const float *values, size_t count)
 {

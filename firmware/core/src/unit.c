@@ -133,14 +133,16 @@ int fw_unit_process(fw_unit_t *u, const float *in, uint32_t status)
         uint8_t src = l->fields[i].source;
         if (src == FW_SRC_STATUS)
             out[i] = (float)u->status;
-        else if (src == FW_SRC_ZERO)
-            out[i] = 0.0f;
+        else if (src == FW_SRC_ZERO || src == FW_SRC_CRC)
+            out[i] = 0.0f; /* the CRC is written over the encoded frame below */
         else if (!isfinite(out[i]))
             out[i] = u->held[i]; /* the status word tells the consumer why */
         u->held[i] = out[i];
     }
     u->frame_len = fw_frame_encode(u->frame, sizeof u->frame, l->frame_id, l->frame_id_len, u->counter,
                                    out, l->field_count);
+    if (l->crc)
+        fw_frame_seal(u->frame, u->frame_len, l->frame_id_len);
     u->counter = (u->counter + 1u) % FW_COUNTER_WRAP;
     u->status = 0;
     u->cfg.write(u->cfg.user, u->frame, u->frame_len);

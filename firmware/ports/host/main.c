@@ -38,8 +38,8 @@ static void usage(void)
             "usage: fw_host [--layout NAME] [--sim | --input SAMPLES.csv] [--output PATH|-] [--baud N]\n"
             "               [--cutoff HZ] [--comp off|before|after] [--frames N] [--realtime] [--commands]\n"
             "               [--sim-rate DPS] [--sim-fail MODULE]\n"
-            "  --input: CSV, a header naming the layout's fields in frame order (optionally then\n"
-            "           'status'), then one row per %g Hz tick in the frame's units.\n"
+            "  --input: CSV, a header naming the layout's fields in frame order but a crc field\n"
+            "           (optionally then 'status'), then one row per %g Hz tick in the frame's units.\n"
             "  --commands: read 'cutoff HZ' / 'comp MODE' lines from stdin while running.\n",
             (double)FW_TICK_HZ);
 }
@@ -73,6 +73,9 @@ static void read_commands(fw_unit_t *u)
     }
 }
 
+/* Fields a samples file gives: all but the crc field (the firmware computes that one). */
+static unsigned sampled_fields(const fw_layout_t *l) { return l->field_count - (l->crc ? 1u : 0u); }
+
 /* Parses the header of a samples file: the layout's field names, in order, then maybe status. */
 static int read_header(FILE *in, const fw_layout_t *l, int *has_status)
 {
@@ -81,7 +84,7 @@ static int read_header(FILE *in, const fw_layout_t *l, int *has_status)
         return -1;
     line[strcspn(line, "\r\n")] = '\0';
     char *save = NULL, *tok = strtok_r(line, ",", &save);
-    for (unsigned i = 0; i < l->field_count; i++, tok = strtok_r(NULL, ",", &save)) {
+    for (unsigned i = 0; i < sampled_fields(l); i++, tok = strtok_r(NULL, ",", &save)) {
         if (!tok || strcmp(tok, l->fields[i].name) != 0) {
             fprintf(stderr, "samples header: column %u is '%s', expected '%s' (layout %s)\n", i + 1,
                     tok ? tok : "(missing)", l->fields[i].name, l->name);
@@ -102,7 +105,9 @@ static int read_row(FILE *in, const fw_layout_t *l, int has_status, float *v, ui
     if (!fgets(line, sizeof line, in))
         return 0;
     char *p = line;
-    unsigned n = l->field_count + (has_status ? 1u : 0u);
+    unsigned fields = sampled_fields(l), n = fields + (has_status ? 1u : 0u);
+    if (l->crc)
+        v[l->field_count - 1u] = 0.0f;
     for (unsigned i = 0; i < n; i++) {
         char *end;
         errno = 0;
@@ -111,7 +116,7 @@ static int read_row(FILE *in, const fw_layout_t *l, int has_status, float *v, ui
             fprintf(stderr, "samples row %u, column %u: not a number\n", row, i + 1);
             return -1;
         }
-        if (i < l->field_count)
+        if (i < fields)
             v[i] = x;
         else
             *status = (uint32_t)x;

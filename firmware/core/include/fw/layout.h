@@ -10,7 +10,7 @@
 #define FW_MAX_MODULES 8u
 #define FW_MAX_FRAME_ID 16u
 
-typedef enum { FW_KIND_ACCEL = 0, FW_KIND_GYRO = 1, FW_KIND_TEMP = 2, FW_KIND_OTHER = 3 } fw_kind_t;
+typedef enum { FW_KIND_ACCEL = 0, FW_KIND_GYRO = 1, FW_KIND_TEMP = 2, FW_KIND_OTHER = 3, FW_KIND_CRC = 4 } fw_kind_t;
 
 /* Where a field's value comes from on the board (the board file's mapping). */
 typedef enum {
@@ -21,7 +21,8 @@ typedef enum {
     FW_SRC_ACCEL_Z,
     FW_SRC_ACCEL_TEMP,
     FW_SRC_STATUS, /* the unit's status word (fw/unit.h), as an exact integer-valued float */
-    FW_SRC_ZERO
+    FW_SRC_ZERO,
+    FW_SRC_CRC     /* the frame's checksum (a crc field, always the last): written by fw_frame_seal */
 } fw_source_t;
 
 typedef struct {
@@ -55,6 +56,7 @@ typedef struct {
     uint8_t module_count;
     const fw_module_t *modules;
     uint16_t frame_length;
+    uint8_t crc;      /* 1: the last field is the frame's CRC-16 (fw/frame.h) */
 } fw_layout_t;
 
 /* Defined by the generated fw_layouts.c. */
