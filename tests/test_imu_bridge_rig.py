@@ -273,3 +273,62 @@ def test_the_six_dof_layout_needs_no_code(node_processes, listen, tmp_path):
     assert listener.diagnostic_values()["lost_frames"] == "0"
     temperature = listener.get("/imu/temperature/acc")[-1]
     assert 0.0 < temperature.temperature < 60.0 and temperature.header.frame_id == "imu_link"
+
+
+def test_the_crc_layout_publishes_no_frame_with_a_flipped_byte(node_processes, listen, tmp_path):
+    """scc4_crc with flipped bytes (5 % of frames): the bridge publishes exactly the frames that arrived
+    unflipped, each equal to the simulator's frame, and none hit by a flip, though a flip inside a
+    finite value leaves a plausible frame; it counts the CRC failures in its diagnostics."""
+    layout_file = ROOT / "src/autocal_core/layouts/scc4_crc.yaml"
+    layout = load_layout(layout_file)
+    data = yaml.safe_load((ROOT / "src/rig_sim/config/error_model_scc4_crc.yaml").read_text())
+    for sensor in data["sensors"].values():
+        sensor.pop("bias_instability", None)
+    data["firmware"].update(internal_rate_hz=500, decimation=2, filter_cutoff_hz=50)  # 250 frames/s
+    model = build_error_model(data, layout, seed=4)
+    unit = SensorUnit(layout, model, StaticTable(10, 20), seed=4)
+    emulator = SensorUnitEmulator(unit, link_path=tmp_path / "imu", faults=LinkFaults(flipped_bytes=0.05),
+                                  truth_file=tmp_path / "truth.yaml", seed=9)
+    listener = listen({"/imu/raw_frame": RawFrame, "/diagnostics": DiagnosticArray})
+    bridge = node_processes("imu_bridge", bridge_args(tmp_path / "imu", "rate_hz:=250.0",
+                                                      f"layout_file:={layout_file}"))
+    wait_for(lambda: listener.node.count_publishers("/imu/raw_frame") and listener.diagnostic_values(), 30,
+             message="the bridge's publishers matched")
+    emulator.start()
+    try:
+        wait_for(lambda: listener.get("/imu/raw_frame"), 30, message="first frames")
+        overflowed = emulator.fault_counts()["overflowed_frames"]
+        start = unit.next_counter
+        wait_for(lambda: unit.next_counter > start + 1500, 30, message="1500 frames with flipped bytes")
+    finally:
+        emulator.stop()
+    truth = yaml.safe_load((tmp_path / "truth.yaml").read_text())
+    assert truth["faults"]["overflowed_frames"] == overflowed, "the bridge kept up: the pty never filled"
+    assert bridge.alive()
+    flipped = {e["counter"] for e in truth["fault_log"] if e["kind"] == "flipped_bytes"}
+    assert len(truth["fault_log"]) < 1000 and len(flipped) == truth["faults"]["flipped_bytes"] >= 40
+
+    def caught_up():
+        diag = listener.diagnostic_values()
+        return diag if diag and int(diag["frames"]) == len(listener.get("/imu/raw_frame")) else None
+    diag = wait_for(caught_up, 15, message="every published frame received")
+    msgs = listener.get("/imu/raw_frame")
+    published = [m.sample_counter for m in msgs]
+    first, last = published[0], published[-1]
+    # Exactly the frames that arrived unflipped, each once, in order.
+    assert published == [c for c in range(first, last + 1) if c not in flipped]
+    # Each one is the simulator's frame (the twin: same unit, seed and chunking), CRC included.
+    twin_unit = SensorUnit(layout, model, StaticTable(10, 20), seed=4)
+    twin = []
+    while len(twin) <= last:
+        twin += twin_unit.encode(*twin_unit.frames(emulator.frames_per_chunk))
+    assert list(msgs[0].field_names) == list(layout.field_names)
+    for msg in msgs:
+        want = np.frombuffer(twin[msg.sample_counter][16:], dtype="<f4").astype(float)
+        np.testing.assert_array_equal(np.array(msg.values), want)
+    hit = len([c for c in flipped if first < c < last])
+    assert int(diag["lost_frames"]) == hit == (last - first + 1) - len(published)
+    # A flip in the sync or ID (12 of 124 bytes) hides the frame instead; every other one fails its CRC.
+    failures = int(diag["crc_failures"])
+    assert 0.7 * hit <= failures <= len(flipped) and int(diag["rejected_frames"]) >= failures
+    assert diag["checksum"] == "CRC-16/CCITT-FALSE"
