@@ -1,4 +1,4 @@
-"""Decoder throughput on the reference layout (SCC4, 120-byte frames), one core, as frames per second."""
+"""Decoder throughput on the reference layout (SCC4, 120-byte frames; --layout another), one core, as frames per second."""
 
 import argparse
 import pathlib
@@ -34,8 +34,10 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--frames", type=int, default=200_000)
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--layout", default=str(ROOT / "src/autocal_core/layouts/scc4.yaml"),
+                        help="layout file (e.g. scc4_crc.yaml: the cost of the frame checksum)")
     args = parser.parse_args()
-    layout = load_layout(ROOT / "src/autocal_core/layouts/scc4.yaml")
+    layout = load_layout(args.layout)
     rng = np.random.default_rng(0)
     values = rng.normal(scale=50, size=(args.frames, len(layout.fields))).astype(np.float32)
     data = encode_frames(layout, np.arange(args.frames), values)
@@ -47,8 +49,9 @@ def main():
         print(f"  reads of {read_size:6d} bytes: {rate:12,.0f} frames/s")
     # A damaged stream: 1% of frames cut short and followed by garbage.
     damaged = []
+    n = layout.frame_length
     for i in range(0, args.frames, 100):
-        block = data[i * 120:(i + 100) * 120]
+        block = data[i * n:(i + 100) * n]
         damaged.append(block[:-60] + b"\x00junk\xff\xff\xff")
     rate, frames, stats = measure(layout, b"".join(damaged), 4096, args.repeat)
     print(f"  damaged stream, 4096-byte reads: {rate:12,.0f} frames/s ({stats.rejected_frames} rejected, "
