@@ -1,12 +1,12 @@
 """The layout file: which float32 fields a sensor unit's frame carries, and how they form triads and IMUs."""
 
-import math
 import pathlib
 import re
 import types
 from dataclasses import dataclass
 
-from autocal_core.yamlfile import InputError, mapping_problem, parse_yaml, read_text
+from autocal_core.yamlfile import (InputError, brief, finite_number, key_text, mapping_problem, one_line, parse_yaml,
+                                   read_text)
 
 SYNC = b"\xff" * 8
 KINDS = ("accel", "gyro", "temp", "other")
@@ -30,7 +30,7 @@ class LayoutError(ValueError):
         self.path = str(path)
         self.entry = entry
         self.reason = reason
-        super().__init__(f"{self.path}: {entry}: {reason}")
+        super().__init__(one_line(f"{self.path}: {entry}: {reason}"))
 
 
 @dataclass(frozen=True)
@@ -143,20 +143,20 @@ class _Validator:
 
     def name(self, value, entry):
         if not isinstance(value, str) or not NAME.match(value):
-            self.fail(entry, f"{value!r} is not a name (letter, then letters, digits or _)")
+            self.fail(entry, f"{brief(value)} is not a name (letter, then letters, digits or _)")
         return value
 
     def choice(self, value, entry, allowed):
         if value not in allowed:
-            self.fail(entry, f"{value!r} is not allowed; allowed: {', '.join(allowed)}")
+            self.fail(entry, f"{brief(value)} is not allowed; allowed: {', '.join(allowed)}")
         return value
 
     def layout(self, data, text):
         self.mapping(data, "(top level)", sorted(_TOP_KEYS), _TOP_KEYS)
         frame_id = self.frame_id(data["frame_id"])
-        rate = data["rate_hz"]
-        if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not math.isfinite(rate) or rate <= 0:
-            self.fail("rate_hz", f"{rate!r} must be a finite number > 0 (frames per second)")
+        rate = finite_number(data["rate_hz"])
+        if rate is None or rate <= 0:
+            self.fail("rate_hz", f"{brief(data['rate_hz'])} must be a finite number > 0 (frames per second)")
         fields = self.fields(data["fields"])
         triads = self.triads(data["triads"], fields)
         imus = self.imus(data["imus"], triads)
@@ -168,9 +168,9 @@ class _Validator:
 
     def frame_id(self, value):
         if not isinstance(value, str) or not value:
-            self.fail("frame_id", f"{value!r} must be a non-empty ASCII string")
+            self.fail("frame_id", f"{brief(value)} must be a non-empty ASCII string")
         if not value.isascii() or not value.isprintable():
-            self.fail("frame_id", f"{value!r} must be printable ASCII (it follows the 8 x 0xFF sync bytes)")
+            self.fail("frame_id", f"{brief(value)} must be printable ASCII (it follows the 8 x 0xFF sync bytes)")
         return value.encode("ascii")
 
     def fields(self, items):
@@ -185,14 +185,14 @@ class _Validator:
             kind = self.choice(item["kind"], f"{entry}.kind", KINDS)
             unit = item["unit"]
             if not isinstance(unit, str) or not unit:
-                self.fail(f"{entry}.unit", f"{unit!r} must be a non-empty string")
+                self.fail(f"{entry}.unit", f"{brief(unit)} must be a non-empty string")
             if kind in UNITS:
                 self.choice(unit, f"{entry}.unit", UNITS[kind])
             flags = {}
             for flag, default in (("show", False), ("log", True)):
                 value = item.get(flag, default)
                 if not isinstance(value, bool):
-                    self.fail(f"{entry}.{flag}", f"{value!r} must be true or false")
+                    self.fail(f"{entry}.{flag}", f"{brief(value)} must be true or false")
                 flags[flag] = value
             triple = (sensor, axis, kind)
             if triple in triples:
@@ -211,15 +211,15 @@ class _Validator:
         by_name = {f.name: f for f in fields}
         triads = {}
         for name, item in items.items():
-            entry = f"triads.{name}"
+            entry = f"triads.{key_text(name)}"
             self.name(name, entry)
             self.mapping(item, entry, ("kind", *AXES), _TRIAD_KEYS)
             kind = self.choice(item["kind"], f"{entry}.kind", TRIAD_KINDS)
             members = []
             for axis in AXES:
                 ref = item[axis]
-                if ref not in by_name:
-                    self.fail(f"{entry}.{axis}", f"{ref!r} is not a field (sensor.axis of one of fields)")
+                if not isinstance(ref, str) or ref not in by_name:
+                    self.fail(f"{entry}.{axis}", f"{brief(ref)} is not a field (sensor.axis of one of fields)")
                 field = by_name[ref]
                 if field.kind != kind:
                     self.fail(f"{entry}.{axis}", f"field {ref} is {field.kind}, the triad is {kind}")
@@ -234,7 +234,7 @@ class _Validator:
             self.fail("imus", "must be a mapping of name -> {accel, gyro?, frame_id}")
         imus = {}
         for name, item in items.items():
-            entry = f"imus.{name}"
+            entry = f"imus.{key_text(name)}"
             self.name(name, entry)
             self.mapping(item, entry, ("accel", "frame_id"), _IMU_KEYS)
             refs = {}
@@ -243,13 +243,13 @@ class _Validator:
                 if ref is None and role == "gyro":
                     refs[role] = None
                     continue
-                if ref not in triads:
-                    self.fail(f"{entry}.{role}", f"{ref!r} is not a triad; triads: {', '.join(triads) or '(none)'}")
+                if not isinstance(ref, str) or ref not in triads:
+                    self.fail(f"{entry}.{role}", f"{brief(ref)} is not a triad; triads: {', '.join(triads) or '(none)'}")
                 if triads[ref].kind != role:
                     self.fail(f"{entry}.{role}", f"triad {ref} is {triads[ref].kind}, expected {role}")
                 refs[role] = ref
             frame = item["frame_id"]
             if not isinstance(frame, str) or not frame or any(c.isspace() for c in frame):
-                self.fail(f"{entry}.frame_id", f"{frame!r} must be a non-empty ROS frame name without spaces")
+                self.fail(f"{entry}.frame_id", f"{brief(frame)} must be a non-empty ROS frame name without spaces")
             imus[name] = Imu(name, refs["accel"], refs["gyro"], frame)
         return imus

@@ -7,12 +7,49 @@ configuration and YAML syntax errors all end in one `InputError` line that names
 
 from __future__ import annotations
 
+import math
 import pathlib
+import reprlib
 
 import yaml
 
 # A configuration file is a few kB; anything past this is not one (and would only be slow to refuse).
 MAX_BYTES = 16 * 1024 * 1024
+
+
+# Values quoted in messages: a line, not a dump (a 10 MB string or a list nested 10,000 deep is input too).
+_BRIEF = reprlib.Repr()
+_BRIEF.maxstring = _BRIEF.maxother = 60
+_BRIEF.maxlevel, _BRIEF.maxlist, _BRIEF.maxtuple, _BRIEF.maxdict = 2, 4, 4, 3
+
+
+def brief(value):
+    """repr of a value from a file, cut to a short line."""
+    try:
+        return _BRIEF.repr(value)
+    except (ValueError, RecursionError):  # an int beyond Python's digit limit, a structure too deep
+        return f"<{type(value).__name__}>"
+
+
+def key_text(key):
+    """A mapping key as it appears in an entry name (triads.<key>): itself if a short string, else brief."""
+    return key if isinstance(key, str) and len(key) <= 60 else brief(key)
+
+
+def one_line(text):
+    """A message as one line: line breaks from file contents (keys, names) are shown escaped."""
+    return str(text).replace("\r", "\\r").replace("\n", "\\n")
+
+
+def finite_number(value):
+    """The float of a YAML number (int or float, not bool) if it is finite, else None."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    try:
+        value = float(value)
+    except OverflowError:  # an int beyond the float range
+        return None
+    return value if math.isfinite(value) else None
 
 
 class InputError(ValueError):
@@ -21,7 +58,7 @@ class InputError(ValueError):
     def __init__(self, source, reason):
         self.source = str(source)
         self.reason = reason
-        super().__init__(f"{self.source}: {reason}")
+        super().__init__(one_line(f"{self.source}: {reason}"))
 
 
 def read_text(path, what="file", max_bytes=MAX_BYTES):
@@ -97,9 +134,10 @@ def mapping_problem(value, allowed, required=()):
     """
     if not isinstance(value, dict):
         return f"must be a mapping, got {type(value).__name__}"
-    unknown = sorted(str(k) for k in value if k not in allowed)
+    unknown = sorted(key_text(k) for k in value if k not in allowed)
     if unknown:
-        return f"unknown key(s) {', '.join(unknown)}; allowed: {', '.join(sorted(allowed))}"
+        more = f" (and {len(unknown) - 5} more)" if len(unknown) > 5 else ""
+        return f"unknown key(s) {', '.join(unknown[:5])}{more}; allowed: {', '.join(sorted(allowed))}"
     missing = [k for k in required if k not in value]
     if missing:
         return f"missing key(s) {', '.join(missing)}"
