@@ -17,14 +17,17 @@ from typing import Optional
 import numpy as np
 import yaml
 
-from autocal_core.yamlfile import InputError, read_text
+from autocal_core.yamlfile import InputError, brief, finite_number, key_text, one_line, parse_yaml, read_text
 
 FORMAT = "autocal-calibration/1"
 KINDS = {"accel": "g", "gyro": "deg/s"}
 
 
 class CalibrationError(ValueError):
-    """A calibration file or object that breaks the contract; the message names file and entry."""
+    """A calibration file or object that breaks the contract; the message (one line) names file and entry."""
+
+    def __init__(self, message):
+        super().__init__(one_line(message))
 
 
 @dataclasses.dataclass
@@ -72,9 +75,9 @@ class TriadCalibration:
 
     @property
     def rms_residual(self):
-        """The fit's RMS residual per axis (three floats), or None when the file has none."""
+        """The fit's RMS residual per axis (three floats, NaN where the file has null), or None when it has none."""
         rms = self.fit.get("rms_residual")
-        return None if rms is None else tuple(float(r) for r in rms)
+        return None if rms is None else tuple(math.nan if r is None else float(r) for r in rms)
 
     @property
     def flags(self):
@@ -181,45 +184,70 @@ def save(calibration, path):
 
 
 def _matrix(value, rows, cols, where):
-    try:
-        array = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise CalibrationError(f"{where}: not a {rows} x {cols} matrix of numbers") from None
-    if array.shape != (rows, cols):
-        raise CalibrationError(f"{where}: shape {array.shape}, expected {rows} rows of {cols} numbers")
-    if not np.all(np.isfinite(array)):
-        raise CalibrationError(f"{where}: holds a non-finite value")
-    return array
+    """rows x cols plain numbers (lists of lists, as YAML has them), finite; else CalibrationError."""
+    if not isinstance(value, list) or not all(isinstance(row, list) for row in value) \
+            or len({len(row) for row in value}) > 1:
+        raise CalibrationError(f"{where}: not a {rows} x {cols} matrix of numbers")
+    shape = (len(value), len(value[0]) if value else 0)
+    if shape != (rows, cols):
+        raise CalibrationError(f"{where}: shape {shape}, expected {rows} rows of {cols} numbers")
+    for i, row in enumerate(value):
+        for v in row:
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise CalibrationError(f"{where}: not a {rows} x {cols} matrix of numbers "
+                                       f"(row {i} holds {brief(v)})")
+            if finite_number(v) is None:
+                raise CalibrationError(f"{where}: holds a non-finite value ({brief(v)} in row {i})")
+    return np.array(value, dtype=float)
+
+
+def _mapping(data, key, where, shape):
+    """An optional mapping entry (missing or null: empty)."""
+    value = data.get(key)
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise CalibrationError(f"{where}: {key}: expected {shape}, got {type(value).__name__}")
+    return value
+
+
+def _fit(entry, where):
+    """The fit entries consumers read (rms_residual, flags) checked; the rest is the solver's record."""
+    fit = {k: v for k, v in entry.items() if k not in ("kind", "units", "matrix", "g_sensitivity", "temperature")}
+    rms = fit.get("rms_residual")
+    if rms is not None and (not isinstance(rms, list) or len(rms) != 3
+                            or not all(r is None or finite_number(r) is not None for r in rms)):
+        raise CalibrationError(f"{where}.rms_residual: {brief(rms)} (allowed: 3 finite numbers or null)")
+    flags = fit.get("flags")
+    if flags is not None and (not isinstance(flags, list) or not all(isinstance(f, str) for f in flags)):
+        raise CalibrationError(f"{where}.flags: {brief(flags)} (allowed: a list of strings)")
+    return fit
 
 
 def loads(text, source="<calibration>"):
     """Parses and validates a calibration file's text; errors name the file and the entry."""
     try:
-        data = yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" (line {mark.line + 1})" if mark is not None else ""
-        raise CalibrationError(f"{source}: not YAML{where}: {getattr(exc, 'problem', None) or exc}") from None
-    except (ValueError, OverflowError, RecursionError) as exc:
-        raise CalibrationError(f"{source}: not YAML: {exc}") from None
+        data = parse_yaml(text, source)
+    except InputError as exc:
+        raise CalibrationError(str(exc)) from None
     if not isinstance(data, dict):
         raise CalibrationError(f"{source}: expected a mapping at the top")
     if data.get("format") != FORMAT:
-        raise CalibrationError(f"{source}: format {data.get('format')!r}: this reader reads {FORMAT!r}")
+        raise CalibrationError(f"{source}: format {brief(data.get('format'))}: this reader reads {FORMAT!r}")
     triads = data.get("triads")
     if not isinstance(triads, dict) or not triads:
         raise CalibrationError(f"{source}: triads: expected a non-empty mapping of triad name to entry")
     parsed = {}
     for name, entry in triads.items():
-        where = f"{source}: triads.{name}"
+        where = f"{source}: triads.{key_text(name)}"
         if not isinstance(entry, dict):
             raise CalibrationError(f"{where}: expected a mapping")
         kind = entry.get("kind")
-        if kind not in KINDS:
-            raise CalibrationError(f"{where}.kind: {kind!r} (allowed: {', '.join(KINDS)})")
+        if not isinstance(kind, str) or kind not in KINDS:
+            raise CalibrationError(f"{where}.kind: {brief(kind)} (allowed: {', '.join(KINDS)})")
         units = entry.get("units", KINDS[kind])
         if units != KINDS[kind]:
-            raise CalibrationError(f"{where}.units: {units!r} (a {kind} triad is in {KINDS[kind]})")
+            raise CalibrationError(f"{where}.units: {brief(units)} (a {kind} triad is in {KINDS[kind]})")
         if "matrix" not in entry:
             raise CalibrationError(f"{where}.matrix: missing (3 rows of 4 numbers)")
         matrix = _matrix(entry["matrix"], 3, 4, f"{where}.matrix")
@@ -230,19 +258,20 @@ def loads(text, source="<calibration>"):
         if temperature is not None:
             if not isinstance(temperature, dict) or "reference" not in temperature or "coefficient" not in temperature:
                 raise CalibrationError(f"{where}.temperature: expected {{reference, coefficient: [3]}}")
-            temperature = {"reference": float(temperature["reference"]),
+            reference = finite_number(temperature["reference"])
+            if reference is None:
+                raise CalibrationError(f"{where}.temperature.reference: {brief(temperature['reference'])} "
+                                       f"(allowed: a finite number, degC)")
+            temperature = {"reference": reference,
                            "coefficient": _matrix([temperature["coefficient"]], 1, 3,
                                                   f"{where}.temperature.coefficient")[0].tolist(),
                            **{k: v for k, v in temperature.items() if k not in ("reference", "coefficient")}}
-        fit = {k: v for k, v in entry.items()
-               if k not in ("kind", "units", "matrix", "g_sensitivity", "temperature")}
-        parsed[str(name)] = TriadCalibration(kind, matrix, units, g_sens, temperature, fit)
-    procedure = data.get("procedure") or {}
-    if not isinstance(procedure, dict):
-        raise CalibrationError(f"{source}: procedure: expected {{name, sha256}}")
+        parsed[str(name)] = TriadCalibration(kind, matrix, units, g_sens, temperature, _fit(entry, where))
+    procedure = _mapping(data, "procedure", source, "{name, sha256}")
     return Calibration(parsed, unit=str(data.get("unit") or ""), run=str(data.get("run") or ""),
                        created=str(data.get("created") or ""), procedure=procedure,
-                       source=data.get("source") or {}, options=data.get("options") or {})
+                       source=_mapping(data, "source", source, "a mapping"),
+                       options=_mapping(data, "options", source, "a mapping of solver options"))
 
 
 def load(path):

@@ -84,7 +84,7 @@ def _broken(**changes):
     (_broken(g_sensitivity=[[1, 2]]), "triads.a.g_sensitivity: shape (1, 2)"),
     ("format: autocal-calibration/1\ntriads: {}\n", "triads: expected a non-empty mapping"),
     ("- 1\n", "expected a mapping at the top"),
-    ("a: [\n", "not YAML"),
+    ("a: [\n", "not valid YAML (line 2"),
 ])
 def test_broken_files_are_refused_naming_file_and_entry(text, message):
     with pytest.raises(CalibrationError) as err:

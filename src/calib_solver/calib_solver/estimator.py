@@ -25,6 +25,7 @@ from scipy import stats
 
 from autocal_core import kinematics
 from autocal_core.calibration import Calibration, TriadCalibration
+from autocal_core.yamlfile import finite_number
 from .observations import Observation, by_triad
 
 METHODS = ("sensor_model", "correction")
@@ -77,7 +78,7 @@ class SolveOptions:
         """Options from a mapping (YAML); errors name the entry and the allowed values."""
         mapping = dict(mapping or {})
         fields = {f.name: f for f in dataclasses.fields(cls)}
-        unknown = sorted(set(mapping) - set(fields))
+        unknown = sorted(str(k) for k in set(mapping) - set(fields))
         if unknown:
             raise SolveError(f"{source}: unknown option(s) {', '.join(unknown)} (allowed: {', '.join(fields)})")
         values = {}
@@ -91,7 +92,7 @@ class SolveOptions:
             if name in ("latitude", "heading", "outlier_sigma"):
                 if value is None and name == "latitude":
                     pass
-                elif isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                elif finite_number(value) is None:
                     raise SolveError(f"{source}.{name}: {value!r} is not a number")
                 elif name == "latitude" and not -90 <= value <= 90:
                     raise SolveError(f"{source}.latitude: {value!r} (allowed: -90..90 deg)")
@@ -114,7 +115,7 @@ def _rotation(value, where):
     """A 3x3 rotation (rows) from YAML, checked orthonormal and right-handed."""
     try:
         matrix = np.array(value, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError, RecursionError):
         raise SolveError(f"{where}: not a 3 x 3 matrix of numbers") from None
     if matrix.shape != (3, 3) or not np.all(np.isfinite(matrix)):
         raise SolveError(f"{where}: expected 3 rows of 3 numbers")
