@@ -274,14 +274,15 @@ def up(args):
 # --- offline tools ------------------------------------------------------------------------------
 
 def solve(args):
+    from autocal_core.calibration import CalibrationError
     from calib_solver import observations, outputs, report
     from calib_solver.estimator import SolveError
     path = pathlib.Path(args.observations)
-    if not path.is_file():
+    if not path.exists():
         raise UserError(f"{path}: no such observation file")
     try:
         result = outputs.solve_file(path, args.out)
-    except (observations.ObservationError, SolveError) as exc:
+    except (observations.ObservationError, SolveError, CalibrationError) as exc:
         raise UserError(str(exc)) from None
     print(report.residual_table(result.calibration))
     print(f"calibration: {result.calibration_file}")

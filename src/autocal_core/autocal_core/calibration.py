@@ -81,7 +81,7 @@ class TriadCalibration:
 
     @property
     def flags(self):
-        return list(self.fit.get("flags", []))
+        return list(self.fit.get("flags") or [])
 
 
 @dataclasses.dataclass

@@ -64,24 +64,25 @@ class InputError(ValueError):
 def read_text(path, what="file", max_bytes=MAX_BYTES):
     """The UTF-8 text of an input file, or InputError naming the file and why it cannot be read."""
     path = pathlib.Path(path)
+    a_what = f"{'an' if what[:1] in 'aeiou' else 'a'} {what}"
     try:
         with open(path, "rb") as handle:
             data = handle.read(max_bytes + 1)
     except IsADirectoryError:
-        raise InputError(path, f"is a directory, not a {what}") from None
+        raise InputError(path, f"is a directory, not {a_what}") from None
     except FileNotFoundError:
         raise InputError(path, f"cannot read the {what}: no such file") from None
     except OSError as exc:
         raise InputError(path, f"cannot read the {what}: {exc.strerror or exc}") from None
     if len(data) > max_bytes:
-        raise InputError(path, f"larger than {max_bytes // (1024 * 1024)} MiB: not a {what}")
+        raise InputError(path, f"larger than {max_bytes // (1024 * 1024)} MiB: not {a_what}")
     if b"\x00" in data:
-        raise InputError(path, f"binary data (a NUL byte at offset {data.index(0)}), not a {what}")
+        raise InputError(path, f"binary data (a NUL byte at offset {data.index(0)}), not {a_what}")
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise InputError(path, f"not UTF-8 text (byte 0x{data[exc.start]:02x} at offset {exc.start}), "
-                         f"not a {what}") from None
+                         f"not {a_what}") from None
 
 
 class UniqueKeyLoader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):

@@ -15,6 +15,8 @@ import pathlib
 from typing import Iterable, Optional, Sequence
 
 import numpy as np
+from autocal_core.layout import NAME
+from autocal_core.yamlfile import InputError, brief, one_line, read_text
 
 KINDS = ("accel", "gyro", "gyro_angle")
 # The triad kind each observation kind calibrates, and the triad's units.
@@ -29,10 +31,16 @@ OPTIONAL_COLUMNS = ("temperature", "std_x", "std_y", "std_z", "sem_x", "sem_y", 
                     "pose_ia", "pose_oa", "speed_ia", "speed_oa",
                     "force_x", "force_y", "force_z")
 AXES = ("x", "y", "z")
+# No reading, duration or count of this rig comes near; beyond it a value is garbage, and squaring it in the
+# solver would overflow into a calibration of NaN.
+MAX_ABS = 1e9
 
 
 class ObservationError(ValueError):
-    """An observation file or window that breaks the contract; the message names where."""
+    """An observation file or window that breaks the contract; the message (one line) names where."""
+
+    def __init__(self, message):
+        super().__init__(one_line(message))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -224,11 +232,14 @@ def _number(text, where, column, integer=False, positive=False, optional=False):
         value = int(text) if integer else float(text)
     except ValueError:
         kind = "an integer" if integer else "a number"
-        raise ObservationError(f"{where}, column {column}: {text!r} is not {kind}") from None
+        raise ObservationError(f"{where}, column {column}: {brief(text)} is not {kind}") from None
     if not math.isfinite(value):
-        raise ObservationError(f"{where}, column {column}: {text!r} is not finite")
+        raise ObservationError(f"{where}, column {column}: {brief(text)} is not finite")
+    if abs(value) > MAX_ABS:
+        raise ObservationError(f"{where}, column {column}: {brief(text)} is out of range "
+                               f"(allowed: |value| <= {MAX_ABS:g})")
     if positive and value <= 0:
-        raise ObservationError(f"{where}, column {column}: {text!r} must be > 0")
+        raise ObservationError(f"{where}, column {column}: {brief(text)} must be > 0")
     return value
 
 
@@ -256,16 +267,26 @@ def _pair(row, names, where):
 
 def loads(text: str, source="<observations>") -> list:
     """Parses an observation file's text; errors name the file, the line and the column."""
-    reader = csv.DictReader(io.StringIO(text))
+    reader = csv.DictReader(io.StringIO(text, newline=""), strict=True)
+    try:
+        return _rows(reader, source)
+    except csv.Error as exc:  # a quote left open, a field past the csv module's size limit
+        raise ObservationError(f"{source}: line {reader.reader.line_num}: not CSV: {exc}") from None
+
+
+def _rows(reader, source):
     header = reader.fieldnames or []
     missing = [c for c in REQUIRED_COLUMNS if c not in header]
     if missing:
         raise ObservationError(f"{source}: missing column(s) {', '.join(missing)} "
                                f"(required: {', '.join(REQUIRED_COLUMNS)})")
-    unknown = [c for c in header if c not in REQUIRED_COLUMNS + OPTIONAL_COLUMNS]
+    unknown = [brief(c) for c in header if c not in REQUIRED_COLUMNS + OPTIONAL_COLUMNS]
     if unknown:
-        raise ObservationError(f"{source}: unknown column(s) {', '.join(unknown)} "
+        raise ObservationError(f"{source}: unknown column(s) {', '.join(unknown[:5])} "
                                f"(optional: {', '.join(OPTIONAL_COLUMNS)})")
+    repeated = sorted({c for c in header if header.count(c) > 1})
+    if repeated:
+        raise ObservationError(f"{source}: column(s) {', '.join(repeated)} given twice")
     observations = []
     for row in reader:
         where = f"{source}: line {reader.line_num}"
@@ -273,10 +294,13 @@ def loads(text: str, source="<observations>") -> list:
             raise ObservationError(f"{where}: more values than columns")
         kind = (row["kind"] or "").strip()
         if kind not in KINDS:
-            raise ObservationError(f"{where}, column kind: {kind!r} (allowed: {', '.join(KINDS)})")
+            raise ObservationError(f"{where}, column kind: {brief(kind)} (allowed: {', '.join(KINDS)})")
         triad = (row["triad"] or "").strip()
         if not triad:
             raise ObservationError(f"{where}, column triad: empty (the layout's triad name)")
+        if not NAME.match(triad):
+            raise ObservationError(f"{where}, column triad: {brief(triad)} is not a triad name "
+                                   f"(letter, then letters, digits or _)")
         samples = _number(row["samples"], where, "samples", integer=True, positive=True)
         obs = Observation(
             step=_number(row["step"], where, "step", integer=True),
@@ -305,9 +329,9 @@ def read(path) -> list:
     """Reads and validates an observation file."""
     path = pathlib.Path(path)
     try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ObservationError(f"{path}: cannot read: {exc.strerror}") from None
+        text = read_text(path, "observation file")
+    except InputError as exc:
+        raise ObservationError(str(exc)) from None
     return loads(text, source=str(path))
 
 
