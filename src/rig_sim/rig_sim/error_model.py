@@ -17,8 +17,7 @@ import pathlib
 from dataclasses import dataclass, field
 
 import numpy as np
-import yaml
-from autocal_core.yamlfile import mapping_problem
+from autocal_core.yamlfile import InputError, brief, finite_number, key_text, load_yaml, mapping_problem, one_line
 
 FORMAT = "autocal-error-model/1"
 KINDS = ("accel", "gyro")
@@ -41,7 +40,7 @@ class ErrorModelError(ValueError):
 
     def __init__(self, path, entry, reason):
         self.path, self.entry, self.reason = str(path), entry, reason
-        super().__init__(f"{self.path}: {entry}: {reason}")
+        super().__init__(one_line(f"{self.path}: {entry}: {reason}"))
 
 
 @dataclass(frozen=True)
@@ -185,11 +184,9 @@ def load_error_model(path, layout, seed=0):
     """Reads, validates and draws an error model file for a layout; raises ErrorModelError."""
     path = pathlib.Path(path)
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ErrorModelError(path, "(file)", f"cannot read: {exc}") from None
-    except yaml.YAMLError as exc:
-        raise ErrorModelError(path, "(file)", f"not valid YAML: {exc}") from None
+        data = load_yaml(path, "error model file")
+    except InputError as exc:
+        raise ErrorModelError(path, "(file)", exc.reason) from None
     return build_error_model(data, layout, seed, path)
 
 
@@ -213,10 +210,10 @@ class _Builder:
         return value
 
     def number(self, value, entry, low=-np.inf, high=np.inf, low_open=False):
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
-            self.fail(entry, f"{value!r} must be a finite number")
+        if finite_number(value) is None:
+            self.fail(entry, f"{brief(value)} must be a finite number")
         if value < low or value > high or (low_open and value == low):
-            self.fail(entry, f"{value!r} out of range {'(' if low_open else '['}{low}, {high}]")
+            self.fail(entry, f"{brief(value)} out of range {'(' if low_open else '['}{low}, {high}]")
         return float(value)
 
     def vector(self, value, entry, n=3, low=-np.inf, high=np.inf):
@@ -229,15 +226,15 @@ class _Builder:
     def matrix(self, value, entry):
         if not isinstance(value, list) or len(value) != 3 or not all(isinstance(r, list) and len(r) == 3 for r in value):
             self.fail(entry, "must be a 3x3 list of lists")
-        return np.array([[self.number(v, f"{entry}[{i}][{j}]") for j, v in enumerate(row)]
+        return np.array([[self.number(v, f"{entry}[{i}][{j}]", -1e3, 1e3) for j, v in enumerate(row)]
                          for i, row in enumerate(value)])
 
     def build(self, data):
         self.mapping(data, "(top level)", _TOP, ("format", "models", "sensors"))
         if data["format"] != FORMAT:
-            self.fail("format", f"{data['format']!r} is not allowed; allowed: {FORMAT}")
+            self.fail("format", f"{brief(data['format'])} is not allowed; allowed: {FORMAT}")
         if "layout" in data and data["layout"] != self.layout.frame_id.decode():
-            self.fail("layout", f"{data['layout']!r} does not match the layout's frame_id "
+            self.fail("layout", f"{brief(data['layout'])} does not match the layout's frame_id "
                                 f"{self.layout.frame_id.decode()!r} ({self.layout.path})")
         fw = self.mapping(data.get("firmware", {}), "firmware", _FIRMWARE)
         firmware = Firmware(
@@ -267,10 +264,10 @@ class _Builder:
             self.fail("models", "must be a mapping of model name -> {accel: ..., gyro: ...}")
         out = {}
         for name, item in items.items():
-            self.mapping(item, f"models.{name}", KINDS)
+            self.mapping(item, f"models.{key_text(name)}", KINDS)
             out[name] = {}
             for kind, spec in item.items():
-                entry = f"models.{name}.{kind}"
+                entry = f"models.{key_text(name)}.{kind}"
                 self.mapping(spec, entry, _MODEL, sorted(_MODEL))
                 out[name][kind] = {
                     "range": self.number(spec["range"], f"{entry}.range", 0, 1e6, True),
@@ -288,26 +285,26 @@ class _Builder:
         return out
 
     def mounting(self, value, entry):
-        if not isinstance(value, list) or len(value) != 3 or not all(v in _UNIT_AXES for v in value):
-            self.fail(entry, f"{value!r} must list the unit axis of module x, y, z, each one of "
+        if not isinstance(value, list) or len(value) != 3 or not all(isinstance(v, str) and v in _UNIT_AXES for v in value):
+            self.fail(entry, f"{brief(value)} must list the unit axis of module x, y, z, each one of "
                              f"{', '.join(_UNIT_AXES)}")
         rotation = np.zeros((3, 3))
         for column, name in enumerate(value):
             row, sign = _UNIT_AXES[name]
             rotation[row, column] = sign
         if abs(np.linalg.det(rotation) - 1.0) > 1e-9:
-            self.fail(entry, f"{value!r} is not a rotation (axes repeat, or it mirrors: det must be +1)")
+            self.fail(entry, f"{brief(value)} is not a rotation (axes repeat, or it mirrors: det must be +1)")
         return rotation
 
     def sensor(self, name, item, models, draw):
-        entry = f"sensors.{name}"
+        entry = f"sensors.{key_text(name)}"
         self.mapping(item, entry, _SENSOR, ("kind", "model", "channels"))
         kind = item["kind"]
         if kind not in KINDS:
-            self.fail(f"{entry}.kind", f"{kind!r} is not allowed; allowed: {', '.join(KINDS)}")
-        if item["model"] not in models or kind not in models[item["model"]]:
-            self.fail(f"{entry}.model", f"{item['model']!r} has no {kind} figures in models "
-                                        f"({', '.join(models)})")
+            self.fail(f"{entry}.kind", f"{brief(kind)} is not allowed; allowed: {', '.join(KINDS)}")
+        if not isinstance(item["model"], str) or item["model"] not in models or kind not in models[item["model"]]:
+            self.fail(f"{entry}.model", f"{brief(item['model'])} has no {kind} figures in models "
+                                        f"({', '.join(map(key_text, models))})")
         spec = models[item["model"]][kind]
         channels = self.mapping(item["channels"], f"{entry}.channels", AXES)
         if not channels:
@@ -316,7 +313,7 @@ class _Builder:
         pairs = []
         for axis, field_name in channels.items():
             if field_name not in names:
-                self.fail(f"{entry}.channels.{axis}", f"{field_name!r} is not a field of the layout {self.layout.path}")
+                self.fail(f"{entry}.channels.{axis}", f"{brief(field_name)} is not a field of the layout {self.layout.path}")
             index = names.index(field_name)
             if self.layout.fields[index].kind != kind:
                 self.fail(f"{entry}.channels.{axis}", f"field {field_name} is {self.layout.fields[index].kind}, "
@@ -325,7 +322,7 @@ class _Builder:
         temp_field = item.get("temperature")
         if temp_field is not None:
             if temp_field not in names or self.layout.fields[names.index(temp_field)].kind != "temp":
-                self.fail(f"{entry}.temperature", f"{temp_field!r} is not a temp field of the layout")
+                self.fail(f"{entry}.temperature", f"{brief(temp_field)} is not a temp field of the layout")
             temp_field = names.index(temp_field)
         d = draw[kind]
         rng = self.rng
@@ -357,12 +354,12 @@ class _Builder:
                                              -50, 50),
             mounting=self.mounting(item.get("mounting", ["+x", "+y", "+z"]), f"{entry}.mounting"),
             lever_arm_m=self.vector(item.get("lever_arm_m", 0.0), f"{entry}.lever_arm_m", 3, -10, 10),
-            bias=bias if bias is not None else self.vector(item["bias"], f"{entry}.bias"),
+            bias=bias if bias is not None else self.vector(item["bias"], f"{entry}.bias", 3, -1e6, 1e6),
             scale=scale if scale is not None else self.vector(item["scale"], f"{entry}.scale", 3, -0.5, 0.5),
             misalignment=mis,
             noise_rms=self.vector(item.get("noise_rms", spec["noise_rms"]), f"{entry}.noise_rms", 3, 0, 1e3),
-            bias_tc=bias_tc if bias_tc is not None else self.vector(item["bias_tc"], f"{entry}.bias_tc"),
-            scale_tc=scale_tc if scale_tc is not None else self.vector(item["scale_tc"], f"{entry}.scale_tc"),
+            bias_tc=bias_tc if bias_tc is not None else self.vector(item["bias_tc"], f"{entry}.bias_tc", 3, -1e3, 1e3),
+            scale_tc=scale_tc if scale_tc is not None else self.vector(item["scale_tc"], f"{entry}.scale_tc", 3, -1.0, 1.0),
             instability_sigma=self.number(instability["sigma"], f"{entry}.bias_instability.sigma", 0, 1e3),
             instability_tau_s=self.number(instability["tau_s"], f"{entry}.bias_instability.tau_s", 0, 1e9, True),
             random_walk=self.number(item.get("bias_random_walk", 0.0), f"{entry}.bias_random_walk", 0, 1e3),
