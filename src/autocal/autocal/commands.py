@@ -52,14 +52,30 @@ def _layout_path(args, params):
     return path.resolve()
 
 
-def _limits(params):
+def _check_error_model(params, layout):
+    """The simulator's error model, checked against the layout before its node starts (as the node loads it)."""
+    from autocal_core.layout import load_layout
+    from rig_sim.error_model import ErrorModelError, load_error_model
+    from rig_sim.rig import default_error_model_file
+    configured = params.get("rig_sim", {}).get("error_model_file") or ""
+    try:
+        path = pathlib.Path(configured) if configured else default_error_model_file(layout)
+        load_error_model(path, load_layout(layout))
+    except ErrorModelError as exc:
+        raise UserError(f"invalid error model: {exc}") from None
+
+
+def _limits(params, params_file):
     """The limits a procedure is checked against: the table node's own, as the sequencer does at run
     time, over the sequencer's fallback `table` section."""
     import dataclasses
 
     from calib_sequencer.procedure import TableLimits
     names = {f.name for f in dataclasses.fields(TableLimits)}
-    values = dict(params.get("calib_sequencer", {}).get("table", {}))
+    table = params.get("calib_sequencer", {}).get("table", {})
+    if not isinstance(table, dict):
+        raise UserError(f"{params_file}: calib_sequencer.table: must be a mapping of table limits")
+    values = dict(table)
     values.update({k: v for k, v in params.get("rotary_table", {}).items() if k in names})
     try:
         return TableLimits.from_mapping(values)
@@ -67,20 +83,28 @@ def _limits(params):
         raise UserError(f"table limits of the rig file (rotary_table, calib_sequencer.table): {exc}") from None
 
 
-def _timing(params):
+def _timing(params, params_file):
     import dataclasses
 
     from calib_sequencer.plan import Timing
+    from autocal_core.yamlfile import brief, finite_number
     section = params.get("calib_sequencer", {})
-    return Timing(**{f.name: float(section[f.name]) for f in dataclasses.fields(Timing) if f.name in section})
+    values = {}
+    for name in (f.name for f in dataclasses.fields(Timing) if f.name in section):
+        value = finite_number(section[name])
+        if value is None or value < 0:
+            raise UserError(f"{params_file}: calib_sequencer.{name}: {brief(section[name])} "
+                            f"(allowed: a duration >= 0 s)")
+        values[name] = value
+    return Timing(**values)
 
 
-def _plan(procedure_path, params):
+def _plan(procedure_path, params, params_file):
     """The validated plan of a procedure; every issue at once in the error."""
     from calib_sequencer.plan import check
     if not pathlib.Path(procedure_path).is_file():
         raise UserError(f"{procedure_path}: no such procedure file")
-    plan, issues = check(str(procedure_path), _limits(params), _timing(params))
+    plan, issues = check(str(procedure_path), _limits(params, params_file), _timing(params, params_file))
     if issues:
         lines = "\n  ".join(str(issue) for issue in issues)
         raise UserError(f"invalid procedure {procedure_path}:\n  {lines}")
@@ -164,8 +188,10 @@ def calibrate(args):
     params_file, params = _params(args)
     procedure = pathlib.Path(args.procedure) if args.procedure else rig.share_file(
         "calib_sequencer", "procedures", "six_position.yaml")
-    plan = _plan(procedure, params)
+    plan = _plan(procedure, params, params_file)
     layout = _layout_path(args, params)
+    if args.sim:
+        _check_error_model(params, layout)
     out = pathlib.Path(args.out or params.get("calib_sequencer", {}).get("output_root") or "runs").resolve()
     unit = args.unit or ("sim" if args.sim else "unit")
     work = pathlib.Path(tempfile.mkdtemp(prefix="autocal-"))
@@ -259,6 +285,8 @@ def _truth_table(cal, truth_file):
 def up(args):
     params_file, params = _params(args)
     layout = _layout_path(args, params)
+    if args.sim:
+        _check_error_model(params, layout)
     rig_ = _Rig(args, params_file, params, layout, tempfile.mkdtemp(prefix="autocal-"))
     try:
         rig_.start()
@@ -282,7 +310,9 @@ def solve(args):
         raise UserError(f"{path}: no such observation file")
     try:
         result = outputs.solve_file(path, args.out)
-    except (observations.ObservationError, SolveError, CalibrationError) as exc:
+    except (SolveError, CalibrationError) as exc:  # the solve or its outputs; the file names it
+        raise UserError(f"{path}: {exc}") from None
+    except observations.ObservationError as exc:
         raise UserError(str(exc)) from None
     print(report.residual_table(result.calibration))
     print(f"calibration: {result.calibration_file}")
@@ -310,8 +340,8 @@ def recalibrate(args):
 
 
 def validate(args):
-    _, params = _params(args)
-    plan = _plan(pathlib.Path(args.procedure), params)
+    params_file, params = _params(args)
+    plan = _plan(pathlib.Path(args.procedure), params, params_file)
     minutes, seconds = divmod(int(round(plan.total_time)), 60)
     print(f"{args.procedure}: valid: {plan.procedure.name}, {len(plan.steps)} steps, "
           f"planned duration {minutes} min {seconds} s ({plan.total_time:.1f} s, physical minimum "

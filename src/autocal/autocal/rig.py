@@ -2,14 +2,21 @@
 
 import pathlib
 
-import yaml
 from ament_index_python.packages import get_package_share_directory
+from autocal_core.yamlfile import InputError, brief, finite_number, key_text, load_yaml, one_line
 
 SECTIONS = ("rig_sim", "imu_bridge", "rotary_table", "calib_sequencer", "calib_solver")
+# Parameters autocal itself reads before any node starts: file names and directories.
+PATHS = {"rig_sim": ("layout_file", "error_model_file"), "imu_bridge": ("layout_file", "calibration_file"),
+         "calib_sequencer": ("layout_file", "output_root")}
+_INT64 = 2 ** 63
 
 
 class RigConfigError(ValueError):
-    """A rig parameter file that cannot be used; the message names the file and the entry."""
+    """A rig parameter file that cannot be used; the message (one line) names the file and the entry."""
+
+    def __init__(self, message):
+        super().__init__(one_line(message))
 
 
 def default_params_file():
@@ -20,22 +27,59 @@ def share_file(package, *parts):
     return pathlib.Path(get_package_share_directory(package), *parts)
 
 
+def _kind(value):
+    if isinstance(value, bool):
+        return "bool"
+    return "number" if isinstance(value, (int, float)) else "string" if isinstance(value, str) else None
+
+
+def _value_problem(value):
+    """Why a value is no ROS 2 parameter value (None: it is one): a scalar or a list of one kind of scalar."""
+    if isinstance(value, list):
+        if len({_kind(v) for v in value}) > 1 or any(_kind(v) is None for v in value):
+            return f"{brief(value)} is not a parameter value (a list of numbers, of strings or of booleans)"
+        return next((p for p in map(_value_problem, value) if p), None)
+    if _kind(value) is None:
+        return f"{brief(value)} is not a parameter value (a number, string, boolean or a list of one of them)"
+    if isinstance(value, float) and finite_number(value) is None:
+        return f"{brief(value)} must be a finite number"
+    if isinstance(value, int) and not isinstance(value, bool) and not -_INT64 <= value < _INT64:
+        return f"{brief(value)} is beyond a 64-bit integer"
+    return None
+
+
+def _check(path, node, parameters, prefix=""):
+    """Every parameter of a section a ROS 2 value (a mapping is a group of nested parameter names)."""
+    for name, value in parameters.items():
+        entry = f"{node}.{prefix}{key_text(name)}"
+        if not isinstance(name, str):
+            raise RigConfigError(f"{path}: {entry}: a parameter name is a string")
+        if isinstance(value, dict):
+            _check(path, node, value, f"{prefix}{name}.")
+            continue
+        problem = _value_problem(value)
+        if problem:
+            raise RigConfigError(f"{path}: {entry}: {problem}")
+        if not prefix and name in PATHS.get(node, ()) and not isinstance(value, str):
+            raise RigConfigError(f"{path}: {entry}: {brief(value)} must be a file or directory name (a string)")
+
+
 def load_params(path):
     """{node: {parameter: value}} of a ROS 2 parameter file, checked for the rig's sections."""
     path = pathlib.Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise RigConfigError(f"{path}: cannot read the parameter file ({exc.strerror})") from exc
-    except yaml.YAMLError as exc:
-        raise RigConfigError(f"{path}: not valid YAML ({exc})") from exc
+        data = load_yaml(path, "parameter file")
+    except InputError as exc:
+        raise RigConfigError(str(exc)) from None
     if not isinstance(data, dict):
         raise RigConfigError(f"{path}: a ROS 2 parameter file is a mapping of node names")
     params = {}
     for node, section in data.items():
         if node not in SECTIONS and node != "/**":
-            raise RigConfigError(f"{path}: section {node!r}: not a node of the rig (allowed: {', '.join(SECTIONS)})")
+            raise RigConfigError(f"{path}: section {brief(node)}: not a node of the rig "
+                                 f"(allowed: {', '.join(SECTIONS)})")
         if not isinstance(section, dict) or not isinstance(section.get("ros__parameters"), dict):
-            raise RigConfigError(f"{path}: section {node!r}: needs a ros__parameters mapping")
+            raise RigConfigError(f"{path}: section {brief(node)}: needs a ros__parameters mapping")
+        _check(path, node, section["ros__parameters"])
         params[node] = section["ros__parameters"]
     return params
