@@ -8,6 +8,9 @@
   <license>MIT</license>
 
   <exec_depend>ament_index_python</exec_depend>
+  <!-- Only autocal_core.params.declare (called by nodes) imports these; every other module is ROS-free. -->
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 

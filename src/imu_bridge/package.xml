@@ -9,7 +9,6 @@
 
   <exec_depend>autocal_core</exec_depend>
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>calib_interfaces</exec_depend>
