@@ -5,6 +5,7 @@ import dataclasses
 import numpy as np
 from calib_solver import kinematics
 from rotary_table import profile
+from rotary_table.limits import WrapTracker
 
 from calib_sequencer.procedure import Issue, ProcedureError
 
@@ -106,20 +107,27 @@ def _move_time(limits, start, end, speed=None):
     return max(times)
 
 
-def make_plan(procedure, limits, timing=Timing(), start_pose=(0.0, 0.0), mount=None):
-    """Simulates the whole run step by step; every limit it would break becomes an Issue."""
+def make_plan(procedure, limits, timing=Timing(), start_pose=(0.0, 0.0), mount=None, start_wrap=None):
+    """Simulates the whole run step by step; every limit it would break becomes an Issue.
+
+    limits: rotary_table.limits.Limits; start_wrap: the table's outer wrap at start_pose (default: the
+    outer angle, homed at 0). The cable wrap is checked as rotary_table checks each goal the run sends.
+    """
     issues = []
     jerk = limits.jerk_or_none
     pose = tuple(float(v) for v in start_pose)
+    wrap = WrapTracker(limits.cable_wrap)
+    wrap.set_home(pose[1] - (pose[1] if start_wrap is None else float(start_wrap)))
+    wrap.update(pose[1])
     at_rest_since_settle = False       # true once the table has settled and not moved since
     t = 0.0
     planned = []
-    max_wrap = abs(pose[1])
+    max_wrap = abs(wrap.wrap)
     for step in procedure.steps:
         before = pose
         motion = settle = window = latency = 0.0
         window_pose = None
-        peak = abs(pose[1])
+        peak = abs(wrap.wrap)
         kind = reference = None
         automatic = False
         target = None
@@ -139,10 +147,11 @@ def make_plan(procedure, limits, timing=Timing(), start_pose=(0.0, 0.0), mount=N
                 # The outer axis unwinds its cable first, then both axes search home together.
                 motion += _move_time(limits, pose, (pose[0], 0.0))
                 pose = (pose[0], 0.0)
+            wrap.set_home(0.0)
         if target is not None and target != pose:
             motion += _move_time(limits, pose, target)
-            peak = max(peak, abs(target[1]))
             pose = target
+            peak = max(peak, abs(wrap.update(pose[1])))
             at_rest_since_settle = False
 
         if step.command in ("STATIC", "REMOVE_OFFSET"):
@@ -160,22 +169,25 @@ def make_plan(procedure, limits, timing=Timing(), start_pose=(0.0, 0.0), mount=N
             settle = ramp_up + timing.rate_settle_time
             window = step.time
             # Where each axis is when the window opens, and how far it has gone when it has stopped again.
-            hold = timing.rate_settle_time + step.time + timing.stop_latency + timing.table_rotate_slack
+            held = timing.rate_settle_time + step.time + timing.stop_latency   # the rotate goal's duration
             window_pose = tuple(p + profile.ramp_distance(0.0, r, limits.accel, jerk)
                                 + r * timing.rate_settle_time for p, r in zip(pose, rates))
-            travel = [profile.rotation(r, hold, limits.accel, limits.decel, jerk).distance
-                      if r else 0.0 for r in rates]
+            travel = [limits.rotation_travel(r, held + timing.table_rotate_slack) if r else 0.0 for r in rates]
             stop = max(profile.stopping_time(r, limits.decel, jerk) for r in rates)
             motion += stop
             latency = timing.stop_latency
             end = (pose[0] + travel[0], pose[1] + travel[1])
-            peak = max(peak, abs(end[1]))
-            if abs(end[1]) > limits.cable_wrap:
-                field = "speed_oa" if step.speed_oa else "pos_oa"
-                issues.append(Issue(step.index, field, step.speed_oa if step.speed_oa else step.pos_oa,
-                                    f"|outer travel from home| <= {limits.cable_wrap:g} deg (cable)",
-                                    f"the outer axis would reach {end[1]:.1f} deg from home with this rotation's "
-                                    f"ramps and stopping overshoot ({travel[1]:+.1f} deg from {pose[1]:.1f})"))
+            try:
+                limits.check_rotate(step.speed_ia, step.speed_oa, held, wrap.wrap, timing.table_rotate_slack)
+            except ValueError as error:   # the goal rotary_table would refuse
+                if getattr(error, "limit", None) == "cable_wrap":
+                    field = "speed_oa" if step.speed_oa else "pos_oa"
+                    issues.append(Issue(step.index, field, step.speed_oa if step.speed_oa else step.pos_oa,
+                                        f"|outer travel from home| <= {limits.cable_wrap:g} deg (cable)",
+                                        f"the outer axis would reach {wrap.wrap + travel[1]:.1f} deg from home "
+                                        f"with this rotation's ramps and stopping overshoot "
+                                        f"({travel[1]:+.1f} deg from {wrap.wrap:.1f})"))
+            peak = max(peak, abs(wrap.update(end[1])))
             pose = end
             at_rest_since_settle = False
 
@@ -218,9 +230,9 @@ def _determination_issues(planned):
     return issues
 
 
-def validate(procedure, limits, timing=Timing(), start_pose=(0.0, 0.0), mount=None):
+def validate(procedure, limits, timing=Timing(), start_pose=(0.0, 0.0), mount=None, start_wrap=None):
     """The plan of a procedure that may run; raises ProcedureError listing every issue otherwise."""
-    plan = make_plan(procedure, limits, timing, start_pose, mount)
+    plan = make_plan(procedure, limits, timing, start_pose, mount, start_wrap)
     if plan.issues:
         raise ProcedureError(procedure.source, plan.issues)
     return plan

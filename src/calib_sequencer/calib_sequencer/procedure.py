@@ -6,6 +6,7 @@ import math
 import pathlib
 
 import yaml
+from rotary_table.limits import Limits
 
 COMMANDS = ("HOME", "MOVE", "REMOVE_OFFSET", "WAIT", "STATIC", "ROTATE")
 
@@ -24,36 +25,33 @@ UNITS = {"pos_ia": "deg", "pos_oa": "deg", "speed_ia": "deg/s", "speed_oa": "deg
          "time_limit": "s", "latitude": "deg", "heading": "deg"}
 
 
-@dataclasses.dataclass(frozen=True)
-class TableLimits:
-    """What the operator allows the table to do (SYSTEM.md section 3); named as rotary_table's limits are."""
+# The table limits a procedure is validated against, named as rotary_table's parameters name them.
+LIMIT_NAMES = tuple(f.name for f in dataclasses.fields(Limits))
+# The former name of rotary_table's Limits here; autocal's commands and bench still import it.
+TableLimits = Limits
 
-    max_speed: float = 40.0          # deg/s, either axis
-    min_speed: float = 0.1           # deg/s, slowest rate the controller takes
-    travel_speed: float = 30.0       # deg/s, moves between steps
-    accel: float = 100.0             # deg/s^2
-    decel: float = 100.0             # deg/s^2
-    jerk: float = 1000.0             # deg/s^3, used in s_curve mode only
-    trajectory: str = "trapezoidal"  # or s_curve
-    inner_min: float = -180.0        # deg, commanded inner position
-    inner_max: float = 180.0
-    outer_min: float = -180.0        # deg, commanded outer position
-    outer_max: float = 180.0
-    cable_wrap: float = 360.0        # deg, |outer-axis travel from home, every turn counted|
 
-    @property
-    def jerk_or_none(self):
-        """The jerk the motion profiles use: None (infinite) for trapezoidal profiles."""
-        return self.jerk if self.trajectory == "s_curve" else None
+def table_limits(fallback, table_parameters=None):
+    """The limits to validate against: the rotary_table node's own parameters where it has them (name or
+    limits.<name>), else the fallback mapping (the sequencer's table.* parameters); ValueError when invalid."""
+    values = {name: fallback[name] for name in LIMIT_NAMES if name in fallback}
+    for name in LIMIT_NAMES:
+        for key in (name, f"limits.{name}"):
+            value = (table_parameters or {}).get(key)
+            if value is not None and not isinstance(value, bool) and isinstance(value, (int, float, str)):
+                values[name] = value
+    return Limits.from_mapping(values, source="table limits")
 
-    @classmethod
-    def from_mapping(cls, values):
-        """Limits from a mapping (parameters); unknown names are an error naming the allowed ones."""
-        known = {f.name: f for f in dataclasses.fields(cls)}
-        unknown = set(values) - set(known)
-        if unknown:
-            raise ValueError(f"unknown table limit(s) {sorted(unknown)}; allowed: {sorted(known)}")
-        return cls(**{k: (str(v) if k == "trajectory" else float(v)) for k, v in values.items()})
+
+def procedure_path(name):
+    """A procedure file by path, or by the name of a shipped one (share/calib_sequencer/procedures/)."""
+    path = pathlib.Path(name)
+    if path.exists() or path.is_absolute():
+        return path
+    from ament_index_python.packages import get_package_share_directory
+
+    shipped = pathlib.Path(get_package_share_directory("calib_sequencer"), "procedures", name)
+    return shipped if shipped.exists() else shipped.with_suffix(".yaml")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -178,7 +176,7 @@ class _Checker:
         return value
 
 
-def load(path, limits=TableLimits()):
+def load(path, limits=Limits()):
     """Reads and validates a procedure file; raises ProcedureError listing every issue."""
     path = pathlib.Path(path)
     try:
@@ -188,7 +186,7 @@ def load(path, limits=TableLimits()):
     return parse(text, source=str(path), limits=limits)
 
 
-def parse(text, source="<procedure>", limits=TableLimits()):
+def parse(text, source="<procedure>", limits=Limits()):
     """Parses and validates procedure YAML text; raises ProcedureError listing every issue."""
     try:
         data = yaml.safe_load(text)
@@ -198,7 +196,7 @@ def parse(text, source="<procedure>", limits=TableLimits()):
     return procedure
 
 
-def from_mapping(data, source="<procedure>", limits=TableLimits(), text=None):
+def from_mapping(data, source="<procedure>", limits=Limits(), text=None):
     """Validates a procedure given as a mapping (the YAML document); raises ProcedureError."""
     check = _Checker(limits)
     if not isinstance(data, dict):

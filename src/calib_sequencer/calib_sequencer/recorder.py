@@ -1,5 +1,6 @@
 """Records a run to MCAP in the rosbag2 layout without ROS, so that a killed run stays readable and recoverable."""
 
+import datetime
 import json
 import os
 import pathlib
@@ -219,6 +220,53 @@ class Recorder:
             os.fsync(self._file.fileno())
             self._file.close()
             write_metadata_yaml(self.bag_dir, self.topics_info(), self._start or 0, self._end or 0)
+
+
+class RunDirectory:
+    """A run's directory <time>-<unit>/: procedure.yaml, the bag/ being recorded, then observations.csv."""
+
+    def __init__(self, directory, recorder, unit):
+        self.directory = directory
+        self.recorder = recorder
+        self.unit = unit
+
+    @classmethod
+    def open(cls, root, unit_name, procedure, plan, parameters, layout, topics):
+        """Makes the directory and starts its bag with the run's metadata.
+
+        topics: topic -> (type name, offered QoS profiles) of everything recorded from the start.
+        """
+        root = pathlib.Path(root)
+        unit = re.sub(r"[^A-Za-z0-9_.-]+", "_", unit_name or "unit")
+        stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+        directory = root / f"{stamp}-{unit}"
+        suffix = 1
+        while directory.exists():
+            suffix += 1
+            directory = root / f"{stamp}-{unit}-{suffix}"
+        directory.mkdir(parents=True)
+        (directory / "procedure.yaml").write_text(procedure.text)
+        recorder = Recorder(directory / "bag")
+        for topic, (type_name, qos) in topics.items():
+            recorder.add_topic(topic, type_name, offered_qos=qos)
+        recorder.add_metadata("procedure", {"name": procedure.name, "sha256": procedure.sha256,
+                                            "text": procedure.text, "source": procedure.source})
+        recorder.add_metadata("parameters", {node: yaml.safe_dump(values, sort_keys=True)
+                                             for node, values in parameters.items()})
+        recorder.add_metadata("layout", {"path": layout.path, "text": layout.text})
+        recorder.add_metadata("plan", {"total_time_s": f"{plan.total_time:.3f}",
+                                       "physical_minimum_s": f"{plan.physical_minimum:.3f}",
+                                       "max_wrap_deg": f"{plan.max_wrap:.3f}"})
+        return cls(directory, recorder, unit)
+
+    def close(self, observations):
+        """Closes the bag and writes the observation file; returns the CSV path (None without observations)."""
+        self.recorder.close()
+        if not observations:
+            return None
+        from calib_solver import observations as obs_module
+
+        return obs_module.write(self.directory / "observations.csv", observations)
 
 
 def write_metadata_yaml(bag_dir, topics, start_ns, end_ns):

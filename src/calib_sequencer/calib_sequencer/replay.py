@@ -68,9 +68,22 @@ def observations_from_bag(path, layout=None):
     if layout is None:
         layout = parse_layout(run.layout_text, run.layout_path)
     order = window_module.FieldOrder(layout)
-    frames = [(counter, order(names, values)) for counter, names, values in run.frames]
+    epochs = counter_epochs([(counter, order(names, values)) for counter, names, values in run.frames])
     observations = []
     for spec in run.windows:
         if spec["kind"] in ("accel", "gyro"):
-            observations.extend(window_module.evaluate(spec, frames, layout))
+            epoch = spec.get("counter_epoch", 0)
+            observations.extend(window_module.evaluate(spec, epochs[epoch] if epoch < len(epochs) else [], layout))
     return observations
+
+
+def counter_epochs(frames):
+    """Frames (counter, ...) split where the sensor counter restarted (did not increase), as the run counted."""
+    epochs = [[]]
+    last = None
+    for frame in frames:
+        if last is not None and frame[0] <= last:
+            epochs.append([])
+        epochs[-1].append(frame)
+        last = frame[0]
+    return epochs

@@ -56,6 +56,7 @@ class Window:
         self.open_at = None          # ns, sample time from which the window may open
         self.first_counter = None
         self.last_counter = None
+        self.epoch = None            # counter restarts of the run before the window's first frame
         self.frames = []             # (counter, values) in arrival order
         self.stamps = []             # their sample times (ns)
         self.complete = False

@@ -25,7 +25,7 @@ calib_sequencer:
     # Solver options passed as YAML (earth_rate, ...); empty: the solver's defaults.
     solver_options_yaml: ""
     # The table's limits the procedure is validated against when the rotary_table node's own
-    # cannot be read (named as its parameters are; SYSTEM.md section 3, source defaults).
+    # cannot be read (named as its parameters are; docs/system.md, source defaults).
     table:
       max_speed: 40.0
       min_speed: 0.1

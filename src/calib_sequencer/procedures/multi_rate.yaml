@@ -1,4 +1,4 @@
-# The source's second scenario (SYSTEM.md section 5): the six poses, then every
+# The source's second scenario (docs/system.md): the six poses, then every
 # gyro at 5, 10, 15, 20 and 40 deg/s in both directions about each sensor axis,
 # 5 s averaging. Each rate is run +w then -w so the outer axis' cable unwinds;
 # outer-axis rotations start from outer angle 0 to keep the cable wrap centred.

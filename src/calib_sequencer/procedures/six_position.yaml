@@ -1,7 +1,7 @@
-# The source's basic six-position procedure (SYSTEM.md section 5): every
+# The source's basic six-position procedure (docs/system.md): every
 # accelerometer at +1 g and -1 g on each sensor axis, every gyro at +10 and
 # -10 deg/s about each sensor axis, 5 s averaging. References are computed
-# from the table angles and rates (KINEMATICS.md); poses per its table:
+# from the table angles and rates (docs/kinematics.md); poses per its table:
 # (0, 0) +z, (0, 180) = (0, -180) -z, (0, 90) +y, (0, -90) -y,
 # (90, 90) +x, (-90, 90) -x. Inner-axis rotation: gyro z reads +w; outer-axis
 # rotation at theta_IA = 0: gyro x reads +w, at theta_IA = 90: gyro y reads -w.

@@ -9,10 +9,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from calib_sequencer import plan as plan_module
-from calib_sequencer.procedure import TableLimits, ProcedureError, from_mapping, load, parse
+from rotary_table.limits import Limits
+
+from calib_sequencer.procedure import ProcedureError, from_mapping, load, parse, table_limits
 
 PROCEDURES = pathlib.Path(__file__).resolve().parents[1] / "procedures"
-LIMITS = TableLimits()
+LIMITS = Limits()
 
 
 def issues_of(data, limits=LIMITS):
@@ -103,7 +105,7 @@ def test_all_errors_are_reported_at_once_in_step_order():
 
 
 def test_limits_come_from_the_table_configuration():
-    slow = TableLimits(max_speed=10.0)
+    slow = Limits(max_speed=10.0)
     assert issues_of(one_step(command="ROTATE", speed_ia=12, time=1), slow)[0].limit.endswith("10 deg/s in magnitude")
     from_mapping(one_step(command="ROTATE", speed_ia=12, time=1), limits=LIMITS)
 
@@ -126,7 +128,7 @@ def test_an_outer_rotation_that_would_wind_the_cable_past_its_limit_is_rejected(
 
 def test_the_stopping_overshoot_alone_can_break_the_cable_limit():
     # Hold distance ends just inside the limit; the deceleration ramp (40^2 / 200 deg) pushes it over.
-    limits = TableLimits(outer_min=-360.0, outer_max=360.0)
+    limits = Limits(outer_min=-360.0, outer_max=360.0)
     data = {"name": "t", "time_limit": 1000, "steps": [
         {"command": "ROTATE", "pos_ia": 0, "pos_oa": 300, "speed_oa": 40, "time": 0.9}]}
     plan = plan_module.make_plan(from_mapping(data, limits=limits), limits, plan_module.Timing(stop_latency=0.3))
@@ -302,14 +304,26 @@ def test_cable_check_rejects_exactly_the_rotations_that_would_pass_the_limit(sta
     assert plan.steps[0].pose_after[1] == pytest.approx(end)
     rejected = any(i.field == "speed_oa" for i in plan.issues)
     assert rejected == (abs(end) > LIMITS.cable_wrap)
-    # The plan refuses exactly what rotary_table itself would refuse for the goal the sequencer sends.
-    from rotary_table.limits import LimitError, Limits
 
-    try:
-        Limits().check_rotate(0.0, rate, timing.rate_settle_time + hold + timing.stop_latency, start,
-                              timing.table_rotate_slack)
-        table_rejects = False
-    except LimitError:
-        table_rejects = True
-    if abs(abs(end) - LIMITS.cable_wrap) > 1e-6:
-        assert table_rejects == rejected
+
+def test_the_table_nodes_own_limits_win_over_the_sequencers_fallback_and_bad_ones_are_named():
+    fallback = {"max_speed": 40.0, "cable_wrap": 360.0, "trajectory": "trapezoidal"}
+    limits = table_limits(fallback, {"limits.max_speed": 20.0, "cable_wrap": 300, "steady_tolerance": 0.1,
+                                     "accel": True})
+    assert (limits.max_speed, limits.cable_wrap, limits.accel) == (20.0, 300.0, Limits().accel)
+    assert table_limits(fallback) == Limits()
+    with pytest.raises(ValueError, match="max_speed"):
+        table_limits({"max_speed": 400.0})
+
+
+def test_a_rotation_from_a_wound_cable_counts_the_wrap_the_table_reports_not_the_outer_angle():
+    # The outer axis reads 10 deg but has already turned 340 deg from home: 20 s at 5 deg/s passes the wrap.
+    data = {"name": "t", "time_limit": 1000, "steps": [{"command": "ROTATE", "speed_oa": 5, "time": 20}]}
+    procedure = from_mapping(data)
+    assert not plan_module.make_plan(procedure, LIMITS, start_pose=(0.0, 10.0)).issues
+    issues = plan_module.make_plan(procedure, LIMITS, start_pose=(0.0, 10.0), start_wrap=340.0).issues
+    assert [i.field for i in issues] == ["speed_oa"]
+    plan = plan_module.make_plan(from_mapping({"name": "t", "time_limit": 1000, "steps": [
+        {"command": "HOME"}, {"command": "ROTATE", "speed_oa": 5, "time": 20}]}), LIMITS, start_pose=(0.0, 10.0),
+        start_wrap=340.0)
+    assert not plan.issues                      # the home search unwinds the cable first

@@ -1,0 +1,126 @@
+"""The sequencer's parameters, and those of every node of the rig read through their parameter services."""
+
+import concurrent.futures
+import threading
+import time
+
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rcl_interfaces.srv import GetParameters, ListParameters
+from rclpy.parameter import parameter_value_to_python
+from rotary_table.limits import Limits
+
+from calib_sequencer.procedure import LIMIT_NAMES
+
+RANGED = {"settle_time": (0.0, 60.0), "rate_settle_time": (0.0, 60.0), "stop_latency": (0.0, 10.0),
+          "home_search_time": (0.0, 60.0), "table_rotate_slack": (0.0, 60.0), "stream_timeout": (0.05, 60.0),
+          "command_margin": (1.0, 600.0), "server_timeout": (0.1, 300.0), "solve_timeout": (1.0, 3600.0)}
+PARAMETERS = {
+    "output_root": ("runs", "directory under which run directories <time>-<unit>/ are made"),
+    "layout_file": ("", "the sensor unit's layout file; empty: imu_bridge's scc4.yaml"),
+    "settle_time": (0.5, "s at rest after a move before a STATIC/REMOVE_OFFSET window"),
+    "rate_settle_time": (0.2, "s after a steady rate before a ROTATE window"),
+    "stop_latency": (1.0, "s a rotation is held past its window (the table stops itself then)"),
+    "home_search_time": (0.3, "s the table's home search spends at home (plan only)"),
+    "table_rotate_slack": (0.5, "s rotary_table adds to a rotation's hold in its wrap check (plan only)"),
+    "stream_timeout": (1.0, "s without a raw frame before the sensor stream counts as lost"),
+    "command_margin": (20.0, "s a table action may run beyond its planned duration"),
+    "server_timeout": (10.0, "s to wait for the table and solver servers"),
+    "solve_timeout": (120.0, "s the solve service may take"),
+    "solver_options_yaml": ("", "solver options as a YAML mapping; empty: the solver's defaults"),
+}
+
+
+def declare(node):
+    """Declares the sequencer's parameters with their descriptions and ranges."""
+    def one(name, default, description, low=None, high=None):
+        descriptor = ParameterDescriptor(description=description)
+        if low is not None:
+            descriptor.floating_point_range = [FloatingPointRange(from_value=float(low), to_value=float(high),
+                                                                  step=0.0)]
+        node.declare_parameter(name, default, descriptor)
+
+    for name, (default, description) in PARAMETERS.items():
+        one(name, default, description, *RANGED.get(name, (None, None)))
+    defaults = Limits()
+    for name in LIMIT_NAMES:
+        if name != "trajectory":
+            one(f"table.{name}", float(getattr(defaults, name)),
+                f"table limit {name} the procedure is validated against", -360.0, 100000.0)
+    one("table.trajectory", defaults.trajectory, "motion profile the table runs: trapezoidal or s_curve")
+
+
+def call(client, request, timeout, closing=lambda: False):
+    """A service call from a run's thread; None when the service is absent or silent (or the node closes)."""
+    if not client.wait_for_service(timeout_sec=timeout):
+        return None
+    future = client.call_async(request)
+    done = threading.Event()
+    future.add_done_callback(lambda _: done.set())
+    return future.result() if wait_event(done, timeout, closing) else None
+
+
+def wait_event(event, timeout, closing=lambda: False):
+    """Waits for an event, giving up early when the node shuts down (its threads must end)."""
+    deadline = time.monotonic() + timeout
+    while not event.wait(0.1):
+        if closing() or time.monotonic() > deadline:
+            return False
+    return True
+
+
+def _query(lister, getter, timeout, closing):
+    """One node's parameters (name -> value); {} when it does not answer."""
+    listing = call(lister, ListParameters.Request(), timeout, closing)
+    if listing is None or not listing.result.names:
+        return {}
+    names = list(listing.result.names)
+    values = call(getter, GetParameters.Request(names=names), timeout, closing)
+    if values is None:
+        return {}
+    found = {}
+    for n, v in zip(names, values.values):
+        value = parameter_value_to_python(v)
+        found[n] = value if isinstance(value, (bool, int, float, str, type(None))) else list(value)
+    return found
+
+
+def graph_parameters(node, skip=(), callback_group=None, closing=lambda: False, timeout=1.0):
+    """node path -> parameters of every node of the graph that offers parameter services, `node` included.
+
+    The nodes are asked all at once: one after the other, discovering each node's parameter services
+    added a second or two to every run's start. skip: node names not to ask (the asking process' own).
+    """
+    skip = set(skip) | {node.get_name()}
+    # Only nodes that offer parameter services (a command-line client may offer none).
+    targets = [(name, namespace) for name, namespace in node.get_node_names_and_namespaces()
+               if name not in skip and not name.startswith("_")
+               and any(service.endswith("/get_parameters") for service, _ in
+                       node.get_service_names_and_types_by_node(name, namespace))]
+
+    def clients(name, namespace):
+        base = f"{namespace.rstrip('/')}/{name}"
+        return (node.create_client(ListParameters, f"{base}/list_parameters", callback_group=callback_group),
+                node.create_client(GetParameters, f"{base}/get_parameters", callback_group=callback_group))
+
+    made = {target: clients(*target) for target in targets}
+    try:
+        with concurrent.futures.ThreadPoolExecutor(max_workers=max(1, len(targets))) as pool:
+            answers = dict(zip(targets, pool.map(lambda t: _query(*made[t], timeout, closing), targets)))
+    finally:
+        for lister, getter in made.values():
+            node.destroy_client(lister)
+            node.destroy_client(getter)
+    found = {}
+    for (name, namespace), values in answers.items():
+        if values:
+            found[f"{namespace.rstrip('/')}/{name}"] = values
+        else:
+            node.get_logger().warning(f"no parameters from node {namespace.rstrip('/')}/{name}: not recorded")
+    names = node.list_parameters([], 0).names
+    found[node.get_fully_qualified_name()] = {p.name: p.value for p in node.get_parameters(names)}
+    return found
+
+
+def of_node(parameters, name):
+    """The parameters of the node called `name` (any namespace) in graph_parameters' answer; None without one."""
+    return next((v for k, v in parameters.items() if k.rsplit("/", 1)[-1] == name), None)

@@ -1,0 +1,81 @@
+"""The sequencer's recording subscriptions: every recorded topic, raw, into the bag of the run in progress."""
+
+import importlib
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+
+from calib_sequencer.recorder import qos_profile
+
+# Topics recorded besides the raw frames and the table state (which the node also reads).
+RECORD_PREFIXES = ("/imu/",)
+RECORD_TOPICS = ("/joint_states", "/diagnostics")
+
+
+def _message_class(type_name):
+    package, _, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{package}.msg"), name)
+
+
+class Recording:
+    """One raw subscription per topic (on the io node) feeds both the run's bag and, for some, a handler.
+
+    Messages are written and handled under `lock` (the runner's): the bag holds exactly the frames the
+    run counted, which is what lets a replay find a window again after a sensor counter restart.
+    """
+
+    def __init__(self, node, io, lock):
+        self.node, self.io, self.lock = node, io, lock
+        self.files = None            # the RunDirectory of the run in progress
+        self.topics = {}             # absolute topic -> (type name, offered QoS)
+
+    def subscribe(self, topic, type_name, handler=None, reliable=True):
+        if topic in self.topics:
+            return
+        cls = _message_class(type_name)
+        # Deep enough queues for a busy machine: late frames are fine (windows open by sample time), lost are not.
+        qos = QoSProfile(depth=200, history=HistoryPolicy.KEEP_LAST,
+                         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT)
+
+        def callback(data, topic=topic, cls=cls):
+            stamp = self.node.get_clock().now().nanoseconds
+            with self.lock:
+                files = self.files
+                if files is not None and files.recorder.has_topic(topic):
+                    files.recorder.write(topic, data, stamp)
+                if handler is not None:
+                    handler(deserialize_message(data, cls))
+
+        self.io.create_subscription(cls, topic, callback, qos, raw=True)
+        self.topics[topic] = (type_name, self._offered_qos(topic))
+        files = self.files
+        if files is not None:
+            files.recorder.add_topic(topic, type_name, offered_qos=self.topics[topic][1])
+
+    def _offered_qos(self, topic):
+        profiles = []
+        for info in self.node.get_publishers_info_by_topic(topic):
+            q = info.qos_profile
+            profiles.append(qos_profile(
+                reliability="best_effort" if q.reliability == ReliabilityPolicy.BEST_EFFORT else "reliable",
+                durability="transient_local" if q.durability == DurabilityPolicy.TRANSIENT_LOCAL else "volatile",
+                history="keep_all" if q.history == HistoryPolicy.KEEP_ALL else "keep_last", depth=q.depth))
+        return profiles or [qos_profile()]
+
+    def discover(self):
+        """Subscribes to every topic the run records as it appears (IMU streams, temperatures, joints...)."""
+        for topic, types in self.node.get_topic_names_and_types():
+            if topic in self.topics or not types:
+                continue
+            if topic.startswith(RECORD_PREFIXES) or topic in RECORD_TOPICS:
+                infos = self.node.get_publishers_info_by_topic(topic)
+                reliable = all(i.qos_profile.reliability != ReliabilityPolicy.BEST_EFFORT for i in infos)
+                try:
+                    self.subscribe(topic, types[0], reliable=reliable)
+                except (ImportError, AttributeError, ValueError) as error:
+                    self.node.get_logger().warning(f"cannot record {topic} ({types[0]}): {error}")
+
+    def flush(self):
+        files = self.files
+        if files is not None:
+            files.recorder.flush_if_due()

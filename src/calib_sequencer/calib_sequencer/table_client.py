@@ -1,0 +1,110 @@
+"""The runner's table (calib_sequencer.run.Table) on rotary_table's actions table/home, move_to, rotate and table/stop."""
+
+import threading
+
+from calib_interfaces.action import Home, MoveTo, Rotate
+from rclpy.action import ActionClient
+from std_srvs.srv import Trigger
+
+from calib_sequencer import parameters
+from calib_sequencer.run import GoalResult
+
+
+class _Goal:
+    """One table goal as the runner sees it, fed by the action client's future callbacks."""
+
+    def __init__(self, notify):
+        self._notify = notify
+        self._lock = threading.Lock()
+        self._handle = None
+        self._accepted = None
+        self._result = None
+        self._steady = False
+        self._cancel_asked = False
+
+    def attach(self, future):
+        """The future of send_goal_async."""
+        future.add_done_callback(self._on_goal_response)
+
+    def _on_goal_response(self, future):
+        handle = future.result()
+        with self._lock:
+            self._handle = handle
+            self._accepted = bool(handle.accepted)
+            cancel = self._cancel_asked
+        if handle.accepted:
+            handle.get_result_async().add_done_callback(self._on_result)
+            if cancel:
+                handle.cancel_goal_async()
+        self._notify()
+
+    def _on_result(self, future):
+        response = future.result()
+        result = response.result
+        self._result = GoalResult(status=response.status, success=bool(result.success),
+                                  error_code=result.error_code, message=result.message)
+        self._notify()
+
+    def on_feedback(self, message):
+        if getattr(message.feedback, "steady", False):
+            self._steady = True
+            self._notify()
+
+    def accepted(self):
+        return self._accepted
+
+    def steady(self):
+        return self._steady
+
+    def result(self):
+        return self._result
+
+    def cancel(self):
+        with self._lock:
+            self._cancel_asked = True
+            handle = self._handle
+        if handle is not None and handle.accepted and self._result is None:
+            handle.cancel_goal_async().add_done_callback(lambda _: self._notify())
+
+
+class TableClient:
+    """Sends the runner's table goals through the node's action clients; notify wakes the waiting run."""
+
+    def __init__(self, node, callback_group, notify, closing=lambda: False):
+        self.node = node
+        self.notify = notify
+        self.closing = closing
+        self.home_client = ActionClient(node, Home, "table/home", callback_group=callback_group)
+        self.move_client = ActionClient(node, MoveTo, "table/move_to", callback_group=callback_group)
+        self.rotate_client = ActionClient(node, Rotate, "table/rotate", callback_group=callback_group)
+        self.stop_client = node.create_client(Trigger, "table/stop", callback_group=callback_group)
+
+    def missing(self, timeout):
+        for client, name in ((self.home_client, "table/home"), (self.move_client, "table/move_to"),
+                             (self.rotate_client, "table/rotate")):
+            if not client.wait_for_server(timeout_sec=timeout):
+                return name
+        return None
+
+    def _send(self, client, goal):
+        # The table goals may gain `string client` (the sender's fully qualified node name): filled once
+        # calib_interfaces has it.
+        if hasattr(goal, "client"):
+            goal.client = self.node.get_fully_qualified_name()
+        sent = _Goal(self.notify)
+        sent.attach(client.send_goal_async(goal, feedback_callback=sent.on_feedback))
+        return sent
+
+    def home(self):
+        return self._send(self.home_client, Home.Goal())
+
+    def move_to(self, inner, outer):
+        return self._send(self.move_client, MoveTo.Goal(inner_angle=float(inner), outer_angle=float(outer)))
+
+    def rotate(self, inner_rate, outer_rate, duration):
+        return self._send(self.rotate_client, Rotate.Goal(inner_rate=float(inner_rate), outer_rate=float(outer_rate),
+                                                          duration=float(duration)))
+
+    def stop(self, timeout):
+        response = parameters.call(self.stop_client, Trigger.Request(), timeout, self.closing)
+        return None if response is None else response.message
