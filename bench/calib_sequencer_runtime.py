@@ -34,6 +34,7 @@ def main():
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
+    from rotary_table.limits import Limits
 
     from calib_sequencer import plan as plan_module
     from calib_sequencer import procedure as procedure_module
@@ -51,7 +52,7 @@ def main():
     params_file = work / "rig.yaml"
     params_file.write_text(yaml.safe_dump(params))
 
-    limits = procedure_module.TableLimits.from_mapping(sequencer["table"])
+    limits = Limits.from_mapping(sequencer["table"])
     timing = plan_module.Timing(**{k: float(sequencer[k]) for k in ("settle_time", "rate_settle_time", "stop_latency")
                                    if k in sequencer})
     planned = plan_module.validate(procedure_module.load(procedure_path, limits), limits, timing)

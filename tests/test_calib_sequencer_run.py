@@ -136,6 +136,41 @@ def test_short_procedure_end_to_end_matches_ground_truth_and_replays_offline_fro
     check_bag_with_both_readers(run / "bag", short_procedure())
 
 
+def test_a_sensor_counter_restart_mid_window_is_reported_and_the_window_taken_again(rig_factory):
+    from calib_solver import observations as obs_module
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    from calib_sequencer import replay
+
+    rig = rig_factory()
+    handle = rig.client.send(procedure_yaml=short_procedure(**{"time: 1, note: \"+z up\"": "time: 3, note: \"+z up\""}),
+                             unit_name="sim10")
+    wait_for(lambda: any(f.step_index == 3 and f.state == "averaging" for f in rig.client.feedback), 120,
+             message="step 3 averaging")
+    rig.sim.unit.restart_counter()                  # the unit's firmware counts from 0 again
+    from test_calib_sequencer_support import wait_future
+
+    response = wait_future(handle.get_result_async(), 120, "the result")
+    assert response.status == GoalStatus.STATUS_SUCCEEDED, response.result.message
+    run = pathlib.Path(response.result.run_directory)
+    recorded = replay.read_run(run)
+    spec = next(w for w in recorded.windows if w["step"] == 3)
+    assert spec["counter_epoch"] == 1 and spec["last_counter"] - spec["first_counter"] == 149 and spec["first_counter"] < 150
+    # The replay finds the retaken window among repeated counters and gives back the run's observations.
+    online = obs_module.read(run / "observations.csv")
+    offline = replay.observations_from_bag(run)
+    assert [(o.step, o.triad) for o in offline] == [(o.step, o.triad) for o in online]
+    for a, b in zip(offline, online):
+        np.testing.assert_array_equal(a.raw, b.raw)
+    # The sequencer's diagnostics (recorded with the run) report the restart.
+    with open(run / "bag" / "bag_0.mcap", "rb") as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        reported = [{v.key: v.value for v in s.values} for _, _, _, m in reader.iter_decoded_messages(
+            topics=["/diagnostics"]) for s in m.status if s.name == "calib_sequencer: run"]
+    assert any(values.get("counter_restarts") == "1" for values in reported)
+
+
 def check_bag_with_both_readers(bag, procedure):
     """The run's bag as mcap (mcap_ros2 decoder) and rosbags (AnyReader, custom types from .msg) read it."""
     from mcap.reader import make_reader
@@ -215,6 +250,8 @@ def test_cancel_stops_the_table_and_keeps_the_data(rig_factory):
 def test_time_limit_stops_the_table_mid_rotation(rig_factory):
     from rig_sim.esp301 import Esp301Config
 
+    from rotary_table.limits import Limits
+
     from calib_sequencer import plan as plan_module
     from calib_sequencer import procedure as procedure_module
 
@@ -227,7 +264,7 @@ def test_time_limit_stops_the_table_mid_rotation(rig_factory):
              "  - {command: ROTATE, pos_ia: 90, pos_oa: 0, speed_oa: -10, time: 1}\n"
              "  - {command: ROTATE, speed_ia: 10, time: 12}\n")
     planned = plan_module.validate(procedure_module.parse("name: p\ntime_limit: 1000\n" + steps),
-                                   procedure_module.TableLimits())
+                                   Limits())
     limit = round(planned.total_time + 0.5, 1)
     status, result = rig.client.run(120, procedure_yaml=f"name: overrun\ntime_limit: {limit}\n" + steps,
                                     unit_name="sim4")

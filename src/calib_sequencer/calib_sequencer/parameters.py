@@ -11,22 +11,20 @@ from rotary_table.limits import Limits
 
 from calib_sequencer.procedure import LIMIT_NAMES
 
-RANGED = {"settle_time": (0.0, 60.0), "rate_settle_time": (0.0, 60.0), "stop_latency": (0.0, 10.0),
-          "home_search_time": (0.0, 60.0), "table_rotate_slack": (0.0, 60.0), "stream_timeout": (0.05, 60.0),
-          "command_margin": (1.0, 600.0), "server_timeout": (0.1, 300.0), "solve_timeout": (1.0, 3600.0)}
+# name -> (default, description, lowest, highest); None: no range.
 PARAMETERS = {
-    "output_root": ("runs", "directory under which run directories <time>-<unit>/ are made"),
-    "layout_file": ("", "the sensor unit's layout file; empty: imu_bridge's scc4.yaml"),
-    "settle_time": (0.5, "s at rest after a move before a STATIC/REMOVE_OFFSET window"),
-    "rate_settle_time": (0.2, "s after a steady rate before a ROTATE window"),
-    "stop_latency": (1.0, "s a rotation is held past its window (the table stops itself then)"),
-    "home_search_time": (0.3, "s the table's home search spends at home (plan only)"),
-    "table_rotate_slack": (0.5, "s rotary_table adds to a rotation's hold in its wrap check (plan only)"),
-    "stream_timeout": (1.0, "s without a raw frame before the sensor stream counts as lost"),
-    "command_margin": (20.0, "s a table action may run beyond its planned duration"),
-    "server_timeout": (10.0, "s to wait for the table and solver servers"),
-    "solve_timeout": (120.0, "s the solve service may take"),
-    "solver_options_yaml": ("", "solver options as a YAML mapping; empty: the solver's defaults"),
+    "output_root": ("runs", "directory under which run directories <time>-<unit>/ are made", None, None),
+    "layout_file": ("", "the sensor unit's layout file; empty: imu_bridge's scc4.yaml", None, None),
+    "settle_time": (0.5, "s at rest after a move before a STATIC/REMOVE_OFFSET window", 0.0, 60.0),
+    "rate_settle_time": (0.2, "s after a steady rate before a ROTATE window", 0.0, 60.0),
+    "stop_latency": (1.0, "s a rotation is held past its window (the table stops itself then)", 0.0, 10.0),
+    "home_search_time": (0.3, "s the table's home search spends at home (plan only)", 0.0, 60.0),
+    "table_rotate_slack": (0.5, "s rotary_table adds to a rotation's hold in its wrap check (plan only)", 0.0, 60.0),
+    "stream_timeout": (1.0, "s without a raw frame before the sensor stream counts as lost", 0.05, 60.0),
+    "command_margin": (20.0, "s a table action may run beyond its planned duration", 1.0, 600.0),
+    "server_timeout": (10.0, "s to wait for the table and solver servers", 0.1, 300.0),
+    "solve_timeout": (120.0, "s the solve service may take", 1.0, 3600.0),
+    "solver_options_yaml": ("", "solver options as a YAML mapping; empty: the solver's defaults", None, None),
 }
 
 
@@ -39,8 +37,8 @@ def declare(node):
                                                                   step=0.0)]
         node.declare_parameter(name, default, descriptor)
 
-    for name, (default, description) in PARAMETERS.items():
-        one(name, default, description, *RANGED.get(name, (None, None)))
+    for name, (default, description, low, high) in PARAMETERS.items():
+        one(name, default, description, low, high)
     defaults = Limits()
     for name in LIMIT_NAMES:
         if name != "trajectory":

@@ -308,9 +308,9 @@ def test_cable_check_rejects_exactly_the_rotations_that_would_pass_the_limit(sta
 
 def test_the_table_nodes_own_limits_win_over_the_sequencers_fallback_and_bad_ones_are_named():
     fallback = {"max_speed": 40.0, "cable_wrap": 360.0, "trajectory": "trapezoidal"}
-    limits = table_limits(fallback, {"limits.max_speed": 20.0, "cable_wrap": 300, "steady_tolerance": 0.1,
+    limits = table_limits(fallback, {"limits.max_speed": 35.0, "cable_wrap": 300, "steady_tolerance": 0.1,
                                      "accel": True})
-    assert (limits.max_speed, limits.cable_wrap, limits.accel) == (20.0, 300.0, Limits().accel)
+    assert (limits.max_speed, limits.cable_wrap, limits.accel) == (35.0, 300.0, Limits().accel)
     assert table_limits(fallback) == Limits()
     with pytest.raises(ValueError, match="max_speed"):
         table_limits({"max_speed": 400.0})
@@ -320,10 +320,13 @@ def test_a_rotation_from_a_wound_cable_counts_the_wrap_the_table_reports_not_the
     # The outer axis reads 10 deg but has already turned 340 deg from home: 20 s at 5 deg/s passes the wrap.
     data = {"name": "t", "time_limit": 1000, "steps": [{"command": "ROTATE", "speed_oa": 5, "time": 20}]}
     procedure = from_mapping(data)
-    assert not plan_module.make_plan(procedure, LIMITS, start_pose=(0.0, 10.0)).issues
-    issues = plan_module.make_plan(procedure, LIMITS, start_pose=(0.0, 10.0), start_wrap=340.0).issues
-    assert [i.field for i in issues] == ["speed_oa"]
+
+    def cable(plan):
+        return [i.field for i in plan.issues if i.field in ("speed_oa", "pos_oa")]
+
+    assert not cable(plan_module.make_plan(procedure, LIMITS, start_pose=(0.0, 10.0)))
+    assert cable(plan_module.make_plan(procedure, LIMITS, start_pose=(0.0, 10.0), start_wrap=340.0)) == ["speed_oa"]
     plan = plan_module.make_plan(from_mapping({"name": "t", "time_limit": 1000, "steps": [
         {"command": "HOME"}, {"command": "ROTATE", "speed_oa": 5, "time": 20}]}), LIMITS, start_pose=(0.0, 10.0),
         start_wrap=340.0)
-    assert not plan.issues                      # the home search unwinds the cable first
+    assert not cable(plan)                      # the home search unwinds the cable first

@@ -107,6 +107,7 @@ class SensorUnit:
         self.start_time = time.monotonic() if start_time is None else float(start_time)
         self.next_sample = 0
         self.next_counter = 0
+        self._counter_base = 0          # the frame counter on the wire counts from here (restart_counter)
         self.channels = [_Channels(s, error_model.temperature.reference_c) for s in error_model.sensors.values()]
         self.temperature_fields = [(s.temperature_field, s.temperature_offset_c)
                                    for s in error_model.sensors.values() if s.temperature_field is not None]
@@ -176,10 +177,14 @@ class SensorUnit:
         first = self.next_sample
         times = self.sample_time(first + np.arange(count * self.decimation))
         values = self.chain.process(self.samples(times)).astype(np.float32)
-        counters = np.arange(self.next_counter, self.next_counter + count)
+        counters = np.arange(self.next_counter, self.next_counter + count) - self._counter_base
         self.next_sample += count * self.decimation
         self.next_counter += count
         return counters, values
+
+    def restart_counter(self):
+        """The firmware restarts its frame counter (a reset of the unit): the next frame is counted 0 again."""
+        self._counter_base = self.next_counter
 
     def encode(self, counters, values):
         """Frames on the wire, one bytes object per frame."""
