@@ -90,7 +90,7 @@ rates = st.floats(-50, 50)
 
 @settings(max_examples=100, deadline=None)
 @given(angles, angles, rates, rates, st.floats(-90, 90), st.floats(-180, 180), st.sampled_from([0, 1, 2]))
-def test_vectorised_physics_equals_calib_solver_kinematics(ia, oa, w_ia, w_oa, lat, heading, mount_case):
+def test_vectorised_physics_equals_autocal_core_kinematics(ia, oa, w_ia, w_oa, lat, heading, mount_case):
     mount = [np.eye(3), kinematics.rot_z(90), kinematics.rot_x(180) @ kinematics.rot_z(-90)][mount_case]
     physics = TablePhysics(lat, heading, mount)
     one = np.array([1.0])

@@ -1,4 +1,4 @@
-/* The frame layout as C tables (generated from the imu_bridge layout files by tools/gen_layout.py). */
+/* The frame layout as C tables (generated from the layout files in src/autocal_core/layouts by tools/gen_layout.py). */
 #ifndef FW_LAYOUT_H
 #define FW_LAYOUT_H
 
