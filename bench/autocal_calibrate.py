@@ -21,7 +21,7 @@ import yaml
 
 from ament_index_python.packages import get_package_prefix, get_package_share_directory
 from calib_sequencer.plan import check
-from calib_sequencer.procedure import TableLimits
+from calib_sequencer.procedure import table_limits
 from autocal_core import calibration as calibration_file
 from calib_solver.report import truth_errors
 
@@ -35,7 +35,7 @@ def main():
     args = parser.parse_args()
 
     rig = yaml.safe_load(pathlib.Path(get_package_share_directory("autocal"), "config", "rig.yaml").read_text())
-    limits = TableLimits.from_mapping(rig["calib_sequencer"]["ros__parameters"]["table"])
+    limits = table_limits(rig["calib_sequencer"]["ros__parameters"]["table"], rig["rotary_table"]["ros__parameters"])
     plan, issues = check(args.procedure, limits)
     if issues:
         sys.exit(f"invalid procedure: {issues}")

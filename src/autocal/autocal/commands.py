@@ -68,17 +68,12 @@ def _check_error_model(params, layout):
 def _limits(params, params_file):
     """The limits a procedure is checked against: the table node's own, as the sequencer does at run
     time, over the sequencer's fallback `table` section."""
-    import dataclasses
-
-    from calib_sequencer.procedure import TableLimits
-    names = {f.name for f in dataclasses.fields(TableLimits)}
+    from calib_sequencer.procedure import table_limits
     table = params.get("calib_sequencer", {}).get("table", {})
     if not isinstance(table, dict):
         raise UserError(f"{params_file}: calib_sequencer.table: must be a mapping of table limits")
-    values = dict(table)
-    values.update({k: v for k, v in params.get("rotary_table", {}).items() if k in names})
     try:
-        return TableLimits.from_mapping(values)
+        return table_limits(table, params.get("rotary_table", {}))
     except (TypeError, ValueError) as exc:
         raise UserError(f"table limits of the rig file (rotary_table, calib_sequencer.table): {exc}") from None
 

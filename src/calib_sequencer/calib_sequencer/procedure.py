@@ -27,9 +27,6 @@ UNITS = {"pos_ia": "deg", "pos_oa": "deg", "speed_ia": "deg/s", "speed_oa": "deg
 
 # The table limits a procedure is validated against, named as rotary_table's parameters name them.
 LIMIT_NAMES = tuple(f.name for f in dataclasses.fields(Limits))
-# The former name of rotary_table's Limits here; autocal's commands and bench still import it.
-TableLimits = Limits
-
 
 def table_limits(fallback, table_parameters=None):
     """The limits to validate against: the rotary_table node's own parameters where it has them (name or
