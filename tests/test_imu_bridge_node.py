@@ -408,7 +408,7 @@ def test_sigterm_ends_the_node_cleanly(node_processes, pty, listen):
         wait_for(lambda: not bridge.alive(), 10, message="the node to end on SIGTERM")
     finally:
         writer.stop()
-    assert bridge.process.returncode == 0
+    assert bridge.process.returncode == 0, bridge.output()[-3000:]
     assert "Traceback" not in bridge.output()
 
 

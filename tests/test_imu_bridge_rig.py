@@ -281,7 +281,7 @@ def test_the_crc_layout_publishes_no_frame_with_a_flipped_byte(node_processes, l
     finite value leaves a plausible frame; it counts the CRC failures in its diagnostics."""
     layout_file = ROOT / "src/autocal_core/layouts/scc4_crc.yaml"
     layout = load_layout(layout_file)
-    data = yaml.safe_load((ROOT / "src/rig_sim/config/error_model_scc4_crc.yaml").read_text())
+    data = yaml.safe_load((ROOT / "src/rig_sim/config/error_model_scc4.yaml").read_text())
     for sensor in data["sensors"].values():
         sensor.pop("bias_instability", None)
     data["firmware"].update(internal_rate_hz=500, decimation=2, filter_cutoff_hz=50)  # 250 frames/s

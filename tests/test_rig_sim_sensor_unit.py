@@ -158,11 +158,11 @@ def test_bad_error_models_name_file_entry_and_reason(scc4, edit, entry, words):
 
 
 def test_shipped_models_load_for_both_layouts_and_draws_are_seeded():
-    for name in ("scc4", "six_dof", "scc4_crc"):
+    for name, model_name in (("scc4", "scc4"), ("six_dof", "six_dof"), ("scc4_crc", "scc4")):
         layout = load_layout(LAYOUTS / f"{name}.yaml")
-        one = load_error_model(MODELS / f"error_model_{name}.yaml", layout, seed=5)
-        two = load_error_model(MODELS / f"error_model_{name}.yaml", layout, seed=5)
-        other = load_error_model(MODELS / f"error_model_{name}.yaml", layout, seed=6)
+        one = load_error_model(MODELS / f"error_model_{model_name}.yaml", layout, seed=5)
+        two = load_error_model(MODELS / f"error_model_{model_name}.yaml", layout, seed=5)
+        other = load_error_model(MODELS / f"error_model_{model_name}.yaml", layout, seed=6)
         for triad in layout.triads:
             np.testing.assert_array_equal(one.correction(triad), two.correction(triad))
             assert not np.allclose(one.correction(triad), other.correction(triad))
@@ -405,16 +405,16 @@ def test_scc4_crc_frames_are_the_scc4_frames_with_their_crc():
     frames = {}
     for name in ("scc4", "scc4_crc"):
         layout = load_layout(LAYOUTS / f"{name}.yaml")
-        model = load_error_model(MODELS / f"error_model_{name}.yaml", layout, seed=3)
+        model = load_error_model(MODELS / "error_model_scc4.yaml", layout, seed=3)   # one model, both layouts
         unit = SensorUnit(layout, model, StaticTable(10, 20), seed=4, start_time=0.0)
         frames[name] = unit.encode(*unit.frames(30))
     for plain, checked in zip(frames["scc4"], frames["scc4_crc"]):
         assert len(plain) == 120 and len(checked) == 124
         assert checked[:12] == SYNC + b"SC4C" and checked[12:120] == plain[12:120]
         assert checked[120:] == struct.pack("<f", float(binascii.crc_hqx(checked[12:120], 0xFFFF)))
-    # The simulated rig picks the layout's own error model (error_model_scc4_crc.yaml).
+    # The simulated rig takes the error model of the same sensors (error_model_scc4.yaml serves SC4C too).
     sim = SimulatedRig(RigOptions(layout_file=LAYOUTS / "scc4_crc.yaml", seed=2))
-    assert pathlib.Path(sim.model.path).name == "error_model_scc4_crc.yaml" and sim.layout.crc is not None
+    assert pathlib.Path(sim.model.path).name == "error_model_scc4.yaml" and sim.layout.crc is not None
 
 
 # -- link faults --------------------------------------------------------------------------------------

@@ -4,7 +4,7 @@
 # Schema (rig_sim.error_model): parameters a sensor does not give are drawn, with the seed, from
 # N(0, draw.<kind>.<parameter>); units: g and deg/s, scale and scale_tc relative, angles in rad.
 format: autocal-error-model/1
-layout: SCC4                      # the layout's frame_id, checked at load
+layout: [SCC4, SC4C]              # the layouts' frame_ids (scc4, scc4_crc: same sensors), checked at load
 firmware:                         # the BeagleBone's chain (docs/sensor-unit.md)
   internal_rate_hz: 500
   decimation: 10                  # averaging 10 samples: 50 Hz frames

@@ -233,9 +233,13 @@ class _Builder:
         self.mapping(data, "(top level)", _TOP, ("format", "models", "sensors"))
         if data["format"] != FORMAT:
             self.fail("format", f"{brief(data['format'])} is not allowed; allowed: {FORMAT}")
-        if "layout" in data and data["layout"] != self.layout.frame_id.decode():
-            self.fail("layout", f"{brief(data['layout'])} does not match the layout's frame_id "
-                                f"{self.layout.frame_id.decode()!r} ({self.layout.path})")
+        if "layout" in data:
+            # One frame_id, or a list: a model serves the layouts whose frames carry the same sensors
+            # (scc4 and scc4_crc, which only adds the checksum).
+            served = data["layout"] if isinstance(data["layout"], list) else [data["layout"]]
+            if self.layout.frame_id.decode() not in served:
+                self.fail("layout", f"{brief(data['layout'])} does not name the layout's frame_id "
+                                    f"{self.layout.frame_id.decode()!r} ({self.layout.path})")
         fw = self.mapping(data.get("firmware", {}), "firmware", _FIRMWARE)
         firmware = Firmware(
             internal_rate_hz=self.number(fw.get("internal_rate_hz", 500.0), "firmware.internal_rate_hz", 10, 20000),

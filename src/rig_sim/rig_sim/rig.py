@@ -41,9 +41,14 @@ def _share(package, *parts):
 
 
 def default_error_model_file(layout_file):
-    """error_model_<layout file stem>.yaml of rig_sim's config (scc4, six_dof are shipped)."""
+    """error_model_<layout file stem>.yaml of rig_sim's config (scc4, six_dof are shipped).
+
+    A checksummed variant <stem>_crc carries the same sensors: it takes error_model_<stem>.yaml.
+    """
     stem = pathlib.Path(layout_file).stem
     path = _share("rig_sim", "config", f"error_model_{stem}.yaml")
+    if not path.exists() and stem.endswith("_crc"):
+        path = _share("rig_sim", "config", f"error_model_{stem[:-len('_crc')]}.yaml")
     if not path.exists():
         shipped = sorted(p.name for p in path.parent.glob("error_model_*.yaml"))
         raise ErrorModelError(path, "error_model_file", f"no error model for layout {layout_file}; "
