@@ -3,15 +3,19 @@
 <package format="3">
   <name>autocal_core</name>
   <version>0.1.0</version>
-  <description>What every autocal package shares, free of ROS: the kinematic convention, the frame layout, the calibration value object, the checks of the YAML inputs.</description>
+  <description>What every autocal package shares, free of ROS: the kinematic convention, the frame layout, the calibration value object, the checks of the YAML inputs, the reader of run recordings.</description>
   <maintainer email="autocal@example.invalid">autocal developers</maintainer>
   <license>MIT</license>
 
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <!-- the run recording's reader; pip packages mcap and mcap-ros2-support (requirements.txt) -->
+  <exec_depend>python3-mcap</exec_depend>
+  <exec_depend>python3-mcap-ros2-support</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

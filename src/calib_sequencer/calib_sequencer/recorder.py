@@ -8,8 +8,6 @@ import threading
 import time
 
 import yaml
-from mcap.records import Channel, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 BAG_FILE = "bag_0.mcap"
@@ -250,60 +248,66 @@ def write_metadata_yaml(bag_dir, topics, start_ns, end_ns):
     os.replace(tmp, path)
 
 
-def recover(bag_dir):
-    """Rebuilds a bag cut short (SIGKILL, power loss): every complete record is kept, index and metadata.yaml redone.
+def recover(bag_dir, out_dir=None, with_salvage=False):
+    """Rebuilds a bag cut short (SIGKILL, power loss) or damaged: every intact message, index and metadata.yaml redone.
 
-    The damaged file is kept beside it as bag_0.mcap.damaged. Returns the number of messages recovered.
+    It reads through autocal_core.recording (which resynchronises after damage). Without out_dir the bag is
+    rewritten in place and the damaged file kept beside it as bag_0.mcap.damaged; with out_dir a new bag
+    directory is written there and the damaged one is left as it is. Returns the number of messages
+    written, with the Salvage (what was kept and lost) when with_salvage; raises RecorderError for a file
+    that holds no recording (empty, not MCAP).
     """
+    import itertools
+
+    from autocal_core.recording import Reader, RecordingError, find_bag
+
     bag_dir = pathlib.Path(bag_dir)
-    source = bag_dir / BAG_FILE
-    if not source.is_file():
-        raise RecorderError(f"{source}: no such bag file")
-    schemas, channels, messages, metadata = {}, {}, [], []
-    with open(source, "rb") as stream:
-        try:
-            for record in StreamReader(stream, skip_magic=False, validate_crcs=True).records:
-                if isinstance(record, Schema):
-                    schemas[record.id] = record
-                elif isinstance(record, Channel):
-                    channels[record.id] = record
-                elif isinstance(record, Message):
-                    messages.append(record)
-                elif isinstance(record, Metadata):
-                    metadata.append(record)
-        except Exception:  # noqa: BLE001 - the first incomplete or corrupt record ends what can be trusted
-            pass
-    damaged = bag_dir / (BAG_FILE + ".damaged")
-    os.replace(source, damaged)
-    with open(source, "wb") as out:
+    try:
+        source = find_bag(bag_dir)
+        reader = Reader(source)
+        records = reader.records()
+        first = next(records, None)   # the file's checks (empty, not MCAP) happen here
+    except RecordingError as exc:
+        raise RecorderError(str(exc)) from None
+    in_place = out_dir is None
+    target_dir = source.parent if in_place else pathlib.Path(out_dir)
+    target_dir.mkdir(parents=True, exist_ok=True)
+    target = target_dir / (BAG_FILE + ".tmp")
+    channel_ids, schema_ids, counts, names = {}, {}, {}, {}
+    start = end = None
+    with open(target, "wb") as out:
         writer = Writer(out, compression=CompressionType.NONE)
         writer.start(profile="ros2", library="autocal calib_sequencer recover")
-        schema_ids, channel_ids = {}, {}
-        for sid, schema in schemas.items():
-            schema_ids[sid] = writer.register_schema(schema.name, schema.encoding, schema.data)
-        counts = {}
-        for cid, channel in channels.items():
-            if channel.schema_id in schema_ids:
-                channel_ids[cid] = writer.register_channel(channel.topic, channel.message_encoding,
-                                                           schema_ids[channel.schema_id], channel.metadata)
-                counts[cid] = 0
-        start = end = None
-        for message in messages:
-            if message.channel_id not in channel_ids:
-                continue
-            writer.add_message(channel_ids[message.channel_id], message.log_time, message.data,
-                               message.publish_time, message.sequence)
-            counts[message.channel_id] += 1
-            start = message.log_time if start is None else min(start, message.log_time)
-            end = message.log_time if end is None else max(end, message.log_time)
-        for record in metadata:
-            writer.add_metadata(record.name, record.metadata)
+        for record in itertools.chain([first] if first is not None else [], records):
+            kind = type(record).__name__
+            if kind == "Metadata":
+                writer.add_metadata(record.name, record.metadata)
+            elif kind == "Message":
+                channel = reader.channels[record.channel_id]
+                if record.channel_id not in channel_ids:
+                    schema = reader.schemas.get(channel.schema_id)
+                    if schema is None:
+                        continue
+                    if schema.id not in schema_ids:
+                        schema_ids[schema.id] = writer.register_schema(schema.name, schema.encoding, schema.data)
+                    channel_ids[record.channel_id] = writer.register_channel(
+                        channel.topic, channel.message_encoding, schema_ids[schema.id], channel.metadata)
+                    counts[record.channel_id] = 0
+                    names[record.channel_id] = (channel, schema)
+                writer.add_message(channel_ids[record.channel_id], record.log_time, record.data,
+                                   record.publish_time, record.sequence)
+                counts[record.channel_id] += 1
+                start = record.log_time if start is None else min(start, record.log_time)
+                end = record.log_time if end is None else max(end, record.log_time)
         writer.finish()
         out.flush()
         os.fsync(out.fileno())
-    topics = [{"name": ch.topic, "type": schemas[ch.schema_id].name,
-               "qos": ch.metadata.get("offered_qos_profiles", ""), "count": counts[cid],
-               "hash": ch.metadata.get("topic_type_hash", "")}
-              for cid, ch in channels.items() if cid in channel_ids]
-    write_metadata_yaml(bag_dir, topics, start or 0, end or 0)
-    return sum(counts.values())
+    if in_place:
+        os.replace(source, source.with_name(BAG_FILE + ".damaged"))
+    os.replace(target, target_dir / BAG_FILE)
+    topics = [{"name": ch.topic, "type": schema.name, "qos": ch.metadata.get("offered_qos_profiles", ""),
+               "count": counts[cid], "hash": ch.metadata.get("topic_type_hash", "")}
+              for cid, (ch, schema) in names.items()]
+    write_metadata_yaml(target_dir, topics, start or 0, end or 0)
+    count = sum(counts.values())
+    return (count, reader.salvage) if with_salvage else count

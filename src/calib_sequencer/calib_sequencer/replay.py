@@ -1,18 +1,14 @@
-"""Reads a recorded run back (ROS-free): its metadata, step events, and the observations re-extracted from raw frames."""
+"""Reads a recorded run back (ROS-free) through autocal_core.recording: metadata, step events, and the observations
+re-extracted from raw frames."""
 
 import dataclasses
-import pathlib
 
-import yaml
-from mcap.reader import make_reader
-from mcap_ros2.decoder import DecoderFactory
-
+from autocal_core import recording as recording_file
 from calib_sequencer import window as window_module
-from calib_sequencer.recorder import BAG_FILE
 
-RAW_FRAME_TOPIC = "/imu/raw_frame"
-STEP_EVENTS_TOPIC = "/calibration/step_events"
-END = 1
+RAW_FRAME_TOPIC = recording_file.RAW_FRAME_TOPIC
+STEP_EVENTS_TOPIC = recording_file.STEP_EVENTS_TOPIC
+END = recording_file.END
 
 
 @dataclasses.dataclass
@@ -27,48 +23,31 @@ class RecordedRun:
     frames: list                    # (sample_counter, field_names, values) of every raw frame, in bag order
     events: list                    # (event, index, command, message) of every step event
     event_times: list               # their log times (ns)
-
-
-def _bag_file(path):
-    path = pathlib.Path(path)
-    if path.is_dir():
-        path = path / "bag" / BAG_FILE if (path / "bag").is_dir() else path / BAG_FILE
-    return path
+    layout: object = None           # the recorded layout, parsed (autocal_core.layout.Layout), or None
+    salvage: object = None          # autocal_core.recording.Salvage: what a damaged bag lost
 
 
 def read_run(path):
-    """Reads a run directory, its bag/ directory or the .mcap file itself."""
-    windows, frames, events, event_times = [], [], [], []
-    metadata = {}
-    with open(_bag_file(path), "rb") as stream:
-        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
-        for record in reader.iter_metadata():
-            metadata[record.name] = dict(record.metadata)
-        for _, channel, record, message in reader.iter_decoded_messages(topics=[RAW_FRAME_TOPIC, STEP_EVENTS_TOPIC],
-                                                                   log_time_order=False):
-            if channel.topic == RAW_FRAME_TOPIC:
-                frames.append((int(message.sample_counter), list(message.field_names), list(message.values)))
-            else:
-                events.append((message.event, message.index, message.command, message.message))
-                event_times.append(record.log_time)
-                if message.event == END and message.observation_yaml:
-                    windows.append(yaml.safe_load(message.observation_yaml))
-    layout = metadata.get("layout", {})
-    return RecordedRun(procedure=metadata.get("procedure", {}), layout_text=layout.get("text", ""),
-                       layout_path=layout.get("path", "<bag>"),
-                       parameters={k: yaml.safe_load(v) for k, v in metadata.get("parameters", {}).items()},
-                       windows=windows, frames=frames, events=events, event_times=event_times)
+    """Reads a run directory, its bag/ directory or the .mcap file itself (a damaged bag: every intact message)."""
+    run = recording_file.read_run(path)
+    names = list(run.field_names)
+    frames = [(int(c), names, row.tolist()) for c, row in zip(run.counters, run.values)]
+    return RecordedRun(procedure=run.procedure, layout_text=run.layout_text, layout_path=run.layout_path,
+                       parameters=run.parameters, windows=run.windows, frames=frames,
+                       events=[(e.event, e.index, e.command, e.message) for e in run.events],
+                       event_times=[e.log_time for e in run.events], layout=run.layout, salvage=run.salvage)
 
 
 def observations_from_bag(path, layout=None):
     """The run's observations re-averaged from the recorded raw frames, exactly as the run averaged them."""
-    from autocal_core.layout import parse_layout
-
-    run = read_run(path)
+    run = recording_file.read_run(path)
     if layout is None:
-        layout = parse_layout(run.layout_text, run.layout_path)
+        layout = run.layout
+        if layout is None:
+            raise recording_file.RecordingError(f"{run.bag}: no layout recorded (metadata record `layout`)")
     order = window_module.FieldOrder(layout)
-    frames = [(counter, order(names, values)) for counter, names, values in run.frames]
+    names = list(run.field_names)
+    frames = [(int(counter), order(names, values)) for counter, values in zip(run.counters, run.values)]
     observations = []
     for spec in run.windows:
         if spec["kind"] in ("accel", "gyro"):

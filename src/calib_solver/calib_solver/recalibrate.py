@@ -1,10 +1,11 @@
 """Offline recalibration: re-extract a recorded run's observations from its raw frames and solve again.
 
-Reads the rosbag2/MCAP recording of the sequencer (docs/contracts.md "Run recording") with the
-mcap readers (no ROS): the raw frames (/imu/raw_frame) and the END step events whose
-`observation_yaml` names each window by sample counter. The frames of a window are averaged
-with `calib_solver.observations`, as online, so with the run's own windows and options the
-result is the online one, bit for bit. Other windows (trimmed) and model options are options.
+Reads the rosbag2/MCAP recording of the sequencer (docs/contracts.md "Run recording") through
+`autocal_core.recording` (no ROS; a damaged file is salvaged): the raw frames (/imu/raw_frame)
+and the END step events whose `observation_yaml` names each window by sample counter. The frames
+of a window are averaged with `calib_solver.observations`, as online, so with the run's own
+windows and options the result is the online one, bit for bit. Other windows (trimmed) and model
+options are options. A damaged recording is recalibrated when what remains covers the procedure.
 """
 
 from __future__ import annotations
@@ -12,41 +13,24 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import pathlib
-import struct
 from typing import Optional
 
 import numpy as np
-import yaml
-from mcap.reader import make_reader
-from mcap_ros2.decoder import DecoderFactory
 
 from autocal_core import calibration as calibration_file
+from autocal_core import recording as recording_file
+from autocal_core.recording import RunRecording as Recording, Salvage
 from . import observations as obsmod
 from .estimator import SolveError, SolveOptions, solve
 from .outputs import REPORT_NAME, write_outputs
 
-RAW_FRAME_TOPIC = "/imu/raw_frame"
-STEP_EVENTS_TOPIC = "/calibration/step_events"
-BAG_FILE = "bag_0.mcap"
-STEP_END = 1
 # Options of the recalibration itself; every other key is a solver option.
 WINDOW_OPTIONS = ("trim", "trim_start", "trim_end")
+WINDOW_COMMANDS = ("STATIC", "ROTATE")     # the steps whose windows the solver needs
 
 
 class RecalibrationError(ValueError):
     """A recording that cannot be recalibrated; the message names the file and what is wrong."""
-
-
-@dataclasses.dataclass
-class Recording:
-    """What a run's bag holds for recalibration."""
-
-    bag_file: pathlib.Path
-    counters: np.ndarray        # sample counter of every raw frame, in bag order
-    values: np.ndarray          # frames x fields, the layout's units
-    field_names: list
-    windows: list               # window specs of the END events, in step order
-    metadata: dict              # MCAP metadata records: name -> {key: value}
 
 
 @dataclasses.dataclass
@@ -58,157 +42,95 @@ class RecalibrationResult:
     constants_source: pathlib.Path
     report_file: pathlib.Path
     observations: list
+    salvage: Salvage
 
 
 def find_bag(path) -> pathlib.Path:
     """The .mcap of a run directory, its bag/ directory, or the file itself."""
-    path = pathlib.Path(path)
-    for candidate in (path / "bag" / BAG_FILE, path / BAG_FILE, path):
-        if candidate.is_file():
-            return candidate
-    if path.is_dir():
-        found = sorted(path.glob("*.mcap")) or sorted(path.glob("bag/*.mcap"))
-        if found:
-            return found[0]
-    raise RecalibrationError(f"{path}: no recording (expected bag/{BAG_FILE}, {BAG_FILE} or an .mcap file)")
-
-
-class _RawFrameReader:
-    """RawFrame values without building a Python object per frame (an hour is 180,000 frames).
-
-    The first frame of each shape is decoded with mcap_ros2 and located in its CDR bytes; later
-    frames of the same shape (same frame_id length and field names) are read at those offsets
-    with numpy. Anything else (another shape, big-endian) goes through mcap_ros2 again.
-    """
-
-    def __init__(self, decode):
-        self.decode = decode
-        self.shapes = {}          # frame_id length -> (names bytes, names start, values offset, count)
-        self.field_names = None
-
-    @staticmethod
-    def _align(offset, n):
-        return 4 + ((offset - 4 + n - 1) // n) * n   # CDR aligns relative to the end of the 4-byte header
-
-    def _shape(self, data, fid_len):
-        o = self._align(16 + fid_len, 8)            # sample_counter
-        names_start = o + 8 + 8                        # after the counter and receive_stamp
-        count = struct.unpack_from("<I", data, names_start)[0]
-        o = names_start + 4
-        for _ in range(count):
-            o = self._align(o, 4)
-            o += 4 + struct.unpack_from("<I", data, o)[0]
-        names_end = self._align(o, 4)
-        n_values = struct.unpack_from("<I", data, names_end)[0]
-        values_at = self._align(names_end + 4, 8)
-        return bytes(data[names_start:names_end + 4]), names_start, values_at, n_values
-
-    def read(self, data):
-        """(sample_counter, values as little-endian float64 bytes, field_names) of one RawFrame."""
-        # Layout: 4-byte encapsulation (00 01: little-endian CDR), stamp (8), frame_id length at 12.
-        if data[:2] == b"\x00\x01" and len(data) >= 16:
-            fid_len = struct.unpack_from("<I", data, 12)[0]
-            shape = self.shapes.get(fid_len)
-            if shape is not None:
-                names, start, values_at, n = shape
-                if data[start:start + len(names)] == names and len(data) >= values_at + 8 * n:
-                    counter = struct.unpack_from("<Q", data, self._align(16 + fid_len, 8))[0]
-                    return counter, data[values_at:values_at + 8 * n], self.field_names
-        message = self.decode(data)
-        counter, values = int(message.sample_counter), np.asarray(message.values, dtype="<f8")
-        self.field_names = list(message.field_names)
-        if data[:2] == b"\x00\x01":
-            fid_len = struct.unpack_from("<I", data, 12)[0]
-            try:
-                shape = self._shape(data, fid_len)
-                located = np.frombuffer(data, "<f8", shape[3], shape[2])
-                at = self._align(16 + fid_len, 8)
-                if np.array_equal(located, values) and struct.unpack_from("<Q", data, at)[0] == counter:
-                    self.shapes[fid_len] = shape
-            except struct.error:
-                pass
-        return counter, values.tobytes(), self.field_names
+    try:
+        return recording_file.find_bag(path)
+    except recording_file.RecordingError as exc:
+        raise RecalibrationError(str(exc)) from None
 
 
 def read_recording(path) -> Recording:
-    """Reads the raw frames and window specs of a recording (streaming; decodes only two topics)."""
-    bag = find_bag(path)
-    counters, rows, names, windows, metadata = [], [], None, [], {}
-    factory = DecoderFactory()
-    decoders, frame_readers = {}, {}
+    """Reads the raw frames and window specs of a recording (streaming, salvaging a damaged file)."""
     try:
-        with open(bag, "rb") as stream:
-            reader = make_reader(stream)
-            for record in reader.iter_metadata():
-                metadata[record.name] = dict(record.metadata)
-            for schema, channel, message in reader.iter_messages(
-                    topics=[RAW_FRAME_TOPIC, STEP_EVENTS_TOPIC], log_time_order=False):
-                if schema.id not in decoders:
-                    decoders[schema.id] = factory.decoder_for(channel.message_encoding, schema)
-                    if decoders[schema.id] is None:
-                        raise RecalibrationError(f"{bag}: {channel.topic}: no decoder for "
-                                                 f"{channel.message_encoding} / {schema.encoding}")
-                if channel.topic == RAW_FRAME_TOPIC:
-                    frames = frame_readers.setdefault(schema.id, _RawFrameReader(decoders[schema.id]))
-                    counter, values, frame_names = frames.read(message.data)
-                    counters.append(counter)
-                    rows.append(values)
-                    if names is None:
-                        names = frame_names
-                    continue
-                event = decoders[schema.id](message.data)
-                if event.event == STEP_END and event.observation_yaml:
-                    try:
-                        windows.append(yaml.safe_load(event.observation_yaml))
-                    except yaml.YAMLError as exc:
-                        raise RecalibrationError(f"{bag}: step {event.index}: observation_yaml is not "
-                                                 f"YAML: {exc}") from None
-    except RecalibrationError:
-        raise
-    except Exception as exc:   # a torn or foreign file: say which and why
-        raise RecalibrationError(f"{bag}: cannot read the recording: {exc}") from None
-    if not rows:
-        raise RecalibrationError(f"{bag}: no {RAW_FRAME_TOPIC} messages")
-    if not windows:
-        raise RecalibrationError(f"{bag}: no END step event with an observation window on {STEP_EVENTS_TOPIC}")
-    if len({len(r) for r in rows}) != 1:
-        raise RecalibrationError(f"{bag}: raw frames of different lengths (the layout changed during the run)")
-    values = np.frombuffer(b"".join(rows), "<f8").reshape(len(rows), -1).astype(float)
-    return Recording(bag, np.array(counters, dtype=np.int64), values, names or [], windows, metadata)
+        recording = recording_file.read_run(path)
+    except recording_file.RecordingError as exc:
+        raise RecalibrationError(str(exc)) from None
+    bag = recording.bag
+    if not len(recording.counters):
+        raise RecalibrationError(f"{bag}: no {recording_file.RAW_FRAME_TOPIC} messages"
+                                 + _lost(recording.salvage))
+    if not recording.windows:
+        raise RecalibrationError(f"{bag}: no END step event with an observation window on "
+                                 f"{recording_file.STEP_EVENTS_TOPIC}" + _lost(recording.salvage))
+    if recording.salvage.damaged:
+        check_coverage(recording)
+    return recording
 
 
-def _temperature_indices(layout_fields, triad_fields):
+def _lost(salvage):
+    return f" ({salvage.describe()})" if salvage.damaged else ""
+
+
+def check_coverage(recording: Recording):
+    """Raises RecalibrationError naming what a damaged recording lost that the procedure needs.
+
+    Needed: the window of every STATIC and ROTATE step of the recorded procedure (up to the ABORT, when
+    the run was aborted), each with all the frames its END event counted.
+    """
+    bag, salvage = recording.bag, recording.salvage
+    commands = recording_file.procedure_steps(recording)
+    if not commands:   # the procedure record itself was lost: the step events still name the steps
+        count = max((e.count for e in recording.events), default=0)
+        commands = [""] * count
+        for e in recording.events:
+            if 1 <= e.index <= count:
+                commands[e.index - 1] = e.command
+    abort = min((e.index for e in recording.events if e.event == recording_file.ABORT), default=None)
+    last = len(commands) if abort is None else abort - 1
+    have = {int(w.get("step", -1)) for w in recording.windows}
+    missing = [f"{k} ({c or 'no event left'})" for k, c in enumerate(commands[:last], 1)
+               if (c in WINDOW_COMMANDS or not c) and k not in have]
+    order = np.sort(recording.counters)
+    short = []
+    for spec in recording.windows:
+        try:
+            first, last_counter, frames = int(spec["first_counter"]), int(spec["last_counter"]), int(spec["frames"])
+        except (KeyError, TypeError, ValueError):
+            continue
+        found = int(np.searchsorted(order, last_counter, "right") - np.searchsorted(order, first, "left"))
+        if found < frames:
+            short.append(f"{spec.get('step')} ({frames - found} of {frames} frames)")
+    if missing or short:
+        parts = ([f"the windows of steps {', '.join(missing)}"] if missing else []) + \
+                ([f"frames of the windows of steps {', '.join(short)}"] if short else [])
+        raise RecalibrationError(f"{bag}: what remains does not cover the procedure: lost "
+                                 f"{' and '.join(parts)}; {salvage.describe()}")
+
+
+def _temperature_indices(layout, triad_fields):
     """Fields of kind temp of the sensors a triad is made of (the triad's temperature is their mean,
     as the sequencer computes it online)."""
-    sensor_of = {f"{f.get('sensor')}.{f.get('axis')}": f.get("sensor") for f in layout_fields}
-    sensors = {sensor_of.get(name) for name in triad_fields}
-    return [k for k, f in enumerate(layout_fields) if f.get("kind") == "temp" and f.get("sensor") in sensors]
-
-
-def _layout_fields(recording):
-    text = recording.metadata.get("layout", {}).get("text", "")
-    if not text:
-        return None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise RecalibrationError(f"{recording.bag_file}: metadata layout is not YAML: {exc}") from None
-    fields = (data or {}).get("fields")
-    return fields if isinstance(fields, list) else None
+    by_name = {f.name: f for f in layout.fields}
+    sensors = {by_name[name].sensor for name in triad_fields if name in by_name}
+    return [f.index for f in layout.fields if f.kind == "temp" and f.sensor in sensors]
 
 
 def window_observations(recording: Recording, trim_start=0.0, trim_end=0.0) -> list:
     """Every accel/gyro window of the recording averaged again, optionally trimmed (s at each end)."""
     order = np.argsort(recording.counters, kind="stable")
     counters, values = recording.counters[order], recording.values[order]
-    layout_fields = _layout_fields(recording)
+    layout = recording.layout
     index = {name: k for k, name in enumerate(recording.field_names)}
     out = []
     for spec in recording.windows:
         kind = spec.get("kind")
         if kind not in ("accel", "gyro", "gyro_angle"):
             continue   # REMOVE_OFFSET windows: their offsets are recorded in later specs
-        where = f"{recording.bag_file}: step {spec.get('step')}"
+        where = f"{recording.bag}: step {spec.get('step')}"
         try:
             first, last, rate = int(spec["first_counter"]), int(spec["last_counter"]), float(spec["rate_hz"])
         except (KeyError, TypeError, ValueError) as exc:
@@ -231,7 +153,7 @@ def window_observations(recording: Recording, trim_start=0.0, trim_end=0.0) -> l
             offset = entry.get("offset_removed")
             if offset is not None:
                 samples = samples - np.asarray(offset)
-            temps = _temperature_indices(layout_fields, entry["fields"]) if layout_fields else []
+            temps = _temperature_indices(layout, entry["fields"]) if layout is not None else []
             temperature = float(data[:, temps].mean()) if temps else None
             out.append(obsmod.observation_from_window(
                 spec["step"], kind, name, entry["reference"], samples, rate, temperature=temperature,
@@ -239,7 +161,7 @@ def window_observations(recording: Recording, trim_start=0.0, trim_end=0.0) -> l
                 speed=tuple(spec["speed"]) if "speed" in spec else None,
                 force=spec.get("force")))
     if not out:
-        raise RecalibrationError(f"{recording.bag_file}: no accel or gyro window to recalibrate")
+        raise RecalibrationError(f"{recording.bag}: no accel or gyro window to recalibrate")
     return out
 
 
@@ -275,7 +197,7 @@ def recalibrate(run_or_bag_path, out_dir, options: Optional[dict] = None) -> Rec
     trim_end = float(options.pop("trim_end", trim))
 
     recording = read_recording(run_or_bag_path)
-    online, online_path = _run_calibration(recording.bag_file)
+    online, online_path = _run_calibration(recording.bag)
     try:
         opts = SolveOptions.parse(options, "options", defaults=online.options if online is not None else None)
     except SolveError as exc:
@@ -286,7 +208,7 @@ def recalibrate(run_or_bag_path, out_dir, options: Optional[dict] = None) -> Rec
     identity = {"unit": online.unit if online else "", "run": online.run if online else "",
                 "procedure": {"name": procedure.get("name", online.procedure.get("name", "") if online else ""),
                               "sha256": procedure.get("sha256", online.procedure.get("sha256", "") if online else "")}}
-    source = {"bag": str(recording.bag_file.resolve()), "bag_sha256": _sha256(recording.bag_file),
+    source = {"bag": str(recording.bag.resolve()), "bag_sha256": _sha256(recording.bag),
               "recalibrated_from": str(online_path.resolve()) if online_path else None,
               "trim_start_s": trim_start, "trim_end_s": trim_end}
     cal = solve(obs, opts, source=source, **identity)
@@ -295,4 +217,4 @@ def recalibrate(run_or_bag_path, out_dir, options: Optional[dict] = None) -> Rec
     observation_file = obsmod.write(out_dir / "observations.csv", obs)
     written = write_outputs(cal, out_dir / "calibration.yaml")
     return RecalibrationResult(cal, written.calibration_file, observation_file, written.constants_header,
-                               written.constants_source, out_dir / REPORT_NAME, obs)
+                               written.constants_source, out_dir / REPORT_NAME, obs, recording.salvage)
