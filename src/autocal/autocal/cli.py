@@ -48,6 +48,10 @@ def _parser():
     recal.add_argument("--g-sensitivity", action="store_true", help="fit the gyros' sensitivity to acceleration")
     recal.add_argument("--temperature", action="store_true", help="fit a linear temperature term of bias")
 
+    rec = sub.add_parser("recover", help="salvage a damaged or cut-short recording into a clean, indexed bag")
+    rec.add_argument("run", metavar="RUN_OR_BAG")
+    rec.add_argument("--out", metavar="DIR", help="bag directory to write (default: bag_recovered/ beside the bag)")
+
     val = sub.add_parser("validate", help="validate a procedure and print its planned duration")
     val.add_argument("procedure", metavar="PROCEDURE")
     val.add_argument("--params", metavar="F", help="rig parameter file whose table limits apply")

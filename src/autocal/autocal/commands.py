@@ -21,7 +21,7 @@ class UserError(RuntimeError):
 
 
 def run(args):
-    handler = {"calibrate": calibrate, "up": up, "solve": solve, "recalibrate": recalibrate,
+    handler = {"calibrate": calibrate, "up": up, "solve": solve, "recalibrate": recalibrate, "recover": recover,
                "validate": validate, "table": table, "live": live}[args.command]
     return handler(args)
 
@@ -303,8 +303,33 @@ def recalibrate(args):
         result = recal.recalibrate(run, out, options)
     except (recal.RecalibrationError, ValueError, OSError) as exc:
         raise UserError(str(exc)) from None
+    if result.salvage.damaged:
+        print(f"autocal: {result.salvage.describe()}; what remains covers the procedure", file=sys.stderr)
     print(report.residual_table(result.calibration))
     print(f"calibration: {result.calibration_file}")
+    return 0
+
+
+def recover(args):
+    """A clean, indexed copy of a damaged recording: bag_recovered/ (MCAP + metadata.yaml) beside its bag."""
+    from autocal_core.recording import RecordingError, find_bag
+    from calib_sequencer.recorder import RecorderError, recover as recover_bag
+    try:
+        bag = find_bag(args.run)
+    except RecordingError as exc:
+        raise UserError(str(exc)) from None
+    # run/bag/bag_0.mcap -> run/bag_recovered/; another .mcap -> <name>_recovered/ beside it
+    default = (bag.parent.with_name(bag.parent.name + "_recovered") if bag.name == "bag_0.mcap"
+               else bag.with_name(bag.stem + "_recovered"))
+    out = pathlib.Path(args.out) if args.out else default
+    if out.resolve() == bag.parent.resolve():
+        raise UserError(f"{out}: is the damaged bag's own directory; name another with --out")
+    try:
+        count, salvage = recover_bag(bag, out, with_salvage=True)
+    except (RecorderError, OSError) as exc:
+        raise UserError(str(exc)) from None
+    print(salvage.describe())
+    print(f"recovered: {count} messages into {out} (bag_0.mcap, metadata.yaml)")
     return 0
 
 
