@@ -94,3 +94,85 @@ def test_validate_uses_the_table_limits_of_the_rig_file(tmp_path):
     params.write_text(yaml.safe_dump(rig))
     done = autocal("validate", PROCEDURES / "six_position.yaml", "--params", params)
     assert_clean_error(done, "step 3: speed_ia = 10.0", "max speed 8 deg/s")
+
+
+# --- recordings: recover, and the one-line reasons --------------------------------------------------
+
+def _sim_run_copy(tmp_path, cut=None):
+    import shutil
+    run = tmp_path / "run"
+    shutil.copytree(ROOT / "bags" / "sim_short_run", run)
+    if cut is not None:
+        bag = run / "bag" / "bag_0.mcap"
+        data = bag.read_bytes()
+        bag.write_bytes(data[:int(len(data) * cut)])
+    return run
+
+
+def test_recover_writes_a_clean_indexed_bag_beside_a_truncated_one(tmp_path):
+    from mcap.reader import make_reader
+    run = _sim_run_copy(tmp_path, cut=0.4)
+    done = autocal("recover", run)
+    assert done.returncode == 0, done.stderr
+    assert "truncated: kept" in done.stdout and "recovered:" in done.stdout
+    recovered = run / "bag_recovered"
+    with open(recovered / "bag_0.mcap", "rb") as stream:
+        summary = make_reader(stream).get_summary()
+    assert summary is not None and summary.statistics.message_count > 1000   # indexed again
+    info = yaml.safe_load((recovered / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["message_count"] == summary.statistics.message_count
+    assert f"recovered: {info['message_count']} messages" in done.stdout
+    # Exactly the messages the salvage keeps, and the damaged bag left as it was.
+    from autocal_core.recording import Reader
+    from mcap.records import Message
+    damaged = Reader(run / "bag")
+    salvaged = sorted((m.log_time, m.sequence, bytes(m.data)) for m in damaged.records() if isinstance(m, Message))
+    with open(recovered / "bag_0.mcap", "rb") as stream:
+        written = sorted((m.log_time, m.sequence, bytes(m.data)) for _, _, m in make_reader(stream).iter_messages())
+    assert written == salvaged
+    assert (run / "bag" / "bag_0.mcap").stat().st_size == int((ROOT / "bags" / "sim_short_run" / "bag" /
+                                                                "bag_0.mcap").stat().st_size * 0.4)
+    # Recalibrating the recovered bag still knows what its source lost.
+    again = autocal("recalibrate", recovered, "--out", tmp_path / "o")
+    assert_clean_error(again, "what remains does not cover the procedure", "recovered from", "truncated: kept")
+
+
+def test_recalibrate_of_a_truncated_run_names_what_is_missing(tmp_path):
+    run = _sim_run_copy(tmp_path, cut=0.5)
+    done = autocal("recalibrate", run, "--out", tmp_path / "o")
+    assert_clean_error(done, "what remains does not cover the procedure", "truncated: kept")
+    assert len(done.stderr.strip().splitlines()) == 1
+
+
+def test_recalibrate_goes_on_when_the_damage_spares_the_windows(tmp_path):
+    from mcap.reader import make_reader
+    run = _sim_run_copy(tmp_path)
+    bag = run / "bag" / "bag_0.mcap"
+    data = bytearray(bag.read_bytes())
+    with open(bag, "rb") as stream:
+        summary = make_reader(stream).get_summary()
+    at = min(summary.chunk_indexes[-2].message_index_offsets.values())
+    data[at] ^= 0xFF
+    bag.write_bytes(bytes(data))
+    done = autocal("recalibrate", run, "--out", tmp_path / "o")
+    assert done.returncode == 0, done.stderr
+    assert "damaged: kept" in done.stderr and "covers the procedure" in done.stderr
+    assert (tmp_path / "o" / "calibration.yaml").is_file()
+
+
+def test_files_without_a_recording_get_one_line_and_exit_2(tmp_path):
+    empty = tmp_path / "empty" / "bag"
+    empty.mkdir(parents=True)
+    (empty / "bag_0.mcap").write_bytes(b"")
+    text = tmp_path / "notes.mcap"
+    text.write_text("not a recording\n" * 50)
+    garbage = tmp_path / "garbage.mcap"
+    garbage.write_bytes(np.random.default_rng(1).integers(0, 256, 100_000, dtype=np.uint8).tobytes())
+    nothing = tmp_path / "nothing"
+    nothing.mkdir()
+    for command in ("recover", "recalibrate"):
+        for path, reason in ((empty.parent, "empty file (0 bytes)"), (text, "not an MCAP file"),
+                             (garbage, "not an MCAP file"), (nothing, "no recording")):
+            done = autocal(command, path)
+            assert_clean_error(done, str(path.name), reason)
+            assert len(done.stderr.strip().splitlines()) == 1, (command, done.stderr)

@@ -118,3 +118,64 @@ def test_fast_frame_reading_equals_the_mcap_ros2_decoder_on_every_frame(run):
     assert recording.counters.tolist() == [c for c, _, _ in decoded]
     assert np.array_equal(recording.values, np.array([v for _, v, _ in decoded]))
     assert recording.field_names == decoded[0][2]
+
+
+# --- damaged recordings ---------------------------------------------------------------------------
+
+def _damaged_copy(run_dir, tmp_path, damage):
+    """A copy of the run directory whose bag went through damage(bytes, summary) -> bytes."""
+    from mcap.reader import make_reader
+    copy = tmp_path / run_dir.name
+    import shutil
+    shutil.copytree(run_dir, copy)
+    bag = copy / "bag" / "bag_0.mcap"
+    data = bag.read_bytes()
+    with open(bag, "rb") as stream:
+        summary = make_reader(stream).get_summary()
+    bag.write_bytes(damage(bytearray(data), summary))
+    return copy
+
+
+def test_a_damaged_recording_that_still_covers_the_procedure_recalibrates_exactly(run, tmp_path):
+    run_dir, _, _, online = run
+
+    def break_a_message_index(data, summary):
+        chunk = summary.chunk_indexes[len(summary.chunk_indexes) // 2]
+        at = min(chunk.message_index_offsets.values())
+        data[at] ^= 0xFF            # its opcode: the reader must skip it and find the next chunk
+        return bytes(data)
+    damaged = _damaged_copy(run_dir, tmp_path, break_a_message_index)
+    result = recalibrate.recalibrate(damaged, tmp_path / "recal")
+    assert result.salvage.damaged and result.salvage.messages_lost == 0
+    for name, triad in online.calibration.triads.items():
+        assert np.array_equal(result.calibration.triads[name].matrix, triad.matrix), name
+
+
+def test_a_recording_cut_mid_procedure_is_refused_naming_what_is_lost(run, tmp_path):
+    run_dir = run[0]
+    damaged = _damaged_copy(run_dir, tmp_path, lambda data, summary: bytes(data[:len(data) // 2]))
+    with pytest.raises(RecalibrationError) as error:
+        recalibrate.recalibrate(damaged, tmp_path / "o")
+    message = str(error.value)
+    assert "what remains does not cover the procedure: lost the windows of steps" in message
+    assert "ROTATE" in message and "truncated: kept" in message and "\n" not in message
+
+
+def test_a_lost_chunk_inside_a_window_is_refused_naming_the_step(run, tmp_path):
+    run_dir = run[0]
+    specs = recalibrate.read_recording(run_dir).windows
+    frame_times = recalibrate.read_recording(run_dir).frame_times
+    counters = recalibrate.read_recording(run_dir).counters
+    spec = max(specs, key=lambda s: s["frames"])
+    inside = frame_times[(counters >= spec["first_counter"]) & (counters <= spec["last_counter"])]
+
+    def break_a_window_chunk(data, summary):
+        chunk = next(c for c in summary.chunk_indexes
+                     if inside.min() < c.message_start_time and c.message_end_time < inside.max())
+        at = chunk.chunk_start_offset + chunk.chunk_length // 2
+        data[at] ^= 0x01
+        return bytes(data)
+    damaged = _damaged_copy(run_dir, tmp_path, break_a_window_chunk)
+    with pytest.raises(RecalibrationError, match=rf"lost frames of the windows of steps {spec['step']} \(\d+ of "
+                                                 rf"{spec['frames']} frames\)"):
+        recalibrate.recalibrate(damaged, tmp_path / "o")

@@ -82,8 +82,8 @@ class Salvage:
         what = "truncated" if self.truncated else "damaged"
         orphans = f" ({self.orphaned} of them on channels whose definition was lost)" if self.orphaned else ""
         return (f"{self.bag}: {what}: kept {self.messages_kept} messages, lost {approx}{self.messages_lost}"
-                f"{orphans} in {chunks}{self.chunks_lost} chunks ({skipped} bytes in {len(self.damaged_bytes)} "
-                f"damaged ranges); lost log time {spans}")
+                f"{orphans} in {chunks}{self.chunks_lost} chunks (skipped {skipped} bytes in {len(self.damaged_bytes)} "
+                f"ranges); lost log time {spans}")
 
     def _span(self, first, last):
         def at(t):
@@ -95,10 +95,16 @@ class Salvage:
 
 # --- records -------------------------------------------------------------------------------------
 
+_MODULES = None
+
+
 def _records_module():
-    from mcap import records
-    from mcap.data_stream import ReadDataStream
-    return records, ReadDataStream
+    global _MODULES
+    if _MODULES is None:
+        from mcap import records
+        from mcap.data_stream import ReadDataStream
+        _MODULES = records, ReadDataStream
+    return _MODULES
 
 
 _READERS = None
@@ -121,11 +127,23 @@ def _parse(opcode, body):
     """The record of an opcode parsed from exactly its body, or None when it does not fit."""
     records, ReadDataStream = _records_module()
     readers = _readers()
+    if opcode == 0x05:   # the bulk of a file: parsed here, without a stream object per field
+        if len(body) < 22:
+            return None
+        channel_id, sequence, log_time, publish_time = struct.unpack_from("<HIQQ", body)
+        return records.Message(channel_id=channel_id, log_time=log_time, data=body[22:],
+                               publish_time=publish_time, sequence=sequence)
+    if opcode == 0x07:   # a message index: only its shape matters to the reader
+        if len(body) < 6:
+            return None
+        channel_id, size = struct.unpack_from("<HI", body)
+        return records.MessageIndex(channel_id=channel_id, records=[]) if size == len(body) - 6 and size % 16 == 0 \
+            else None
     if opcode not in readers:
         return None
     stream = ReadDataStream(io.BytesIO(body))
     try:
-        record = records.Message.read(stream, len(body)) if opcode == 0x05 else readers[opcode](stream)
+        record = readers[opcode](stream)
     except Exception:  # noqa: BLE001 - any failure to parse is damage: EOF, struct, UTF-8, ...
         return None
     return record if stream.count == len(body) else None

@@ -253,7 +253,8 @@ def recover(bag_dir, out_dir=None, with_salvage=False):
 
     It reads through autocal_core.recording (which resynchronises after damage). Without out_dir the bag is
     rewritten in place and the damaged file kept beside it as bag_0.mcap.damaged; with out_dir a new bag
-    directory is written there and the damaged one is left as it is. Returns the number of messages
+    directory is written there, with a `salvage` metadata record saying what the source lost, and the
+    damaged one is left as it is. Returns the number of messages
     written, with the Salvage (what was kept and lost) when with_salvage; raises RecorderError for a file
     that holds no recording (empty, not MCAP).
     """
@@ -299,6 +300,11 @@ def recover(bag_dir, out_dir=None, with_salvage=False):
                 counts[record.channel_id] += 1
                 start = record.log_time if start is None else min(start, record.log_time)
                 end = record.log_time if end is None else max(end, record.log_time)
+        salvage = reader.salvage
+        if salvage.damaged and not in_place:   # a recovered copy says what its source lost (offline tools check it)
+            writer.add_metadata("salvage", {"source": str(source), "description": salvage.describe(),
+                                            "messages_lost": str(salvage.messages_lost),
+                                            "exact": str(salvage.exact).lower()})
         writer.finish()
         out.flush()
         os.fsync(out.fileno())

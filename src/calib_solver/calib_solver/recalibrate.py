@@ -66,7 +66,7 @@ def read_recording(path) -> Recording:
     if not recording.windows:
         raise RecalibrationError(f"{bag}: no END step event with an observation window on "
                                  f"{recording_file.STEP_EVENTS_TOPIC}" + _lost(recording.salvage))
-    if recording.salvage.damaged:
+    if recording.salvage.damaged or "salvage" in recording.metadata:   # damaged, or recovered from damage
         check_coverage(recording)
     return recording
 
@@ -107,8 +107,10 @@ def check_coverage(recording: Recording):
     if missing or short:
         parts = ([f"the windows of steps {', '.join(missing)}"] if missing else []) + \
                 ([f"frames of the windows of steps {', '.join(short)}"] if short else [])
+        damage = salvage.describe() if salvage.damaged else \
+            f"recovered from {recording.metadata['salvage'].get('description', '?')}"
         raise RecalibrationError(f"{bag}: what remains does not cover the procedure: lost "
-                                 f"{' and '.join(parts)}; {salvage.describe()}")
+                                 f"{' and '.join(parts)}; {damage}")
 
 
 def _temperature_indices(layout, triad_fields):
