@@ -8,9 +8,9 @@ import pytest
 import yaml
 
 from calib_sequencer import replay
-from calib_solver import observations, outputs, recalibrate
 from autocal_core import calibration
 from calib_sequencer import synthetic_run
+from calib_solver import observations, outputs, recalibrate
 from calib_solver.recalibrate import RecalibrationError
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]

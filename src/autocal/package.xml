@@ -9,6 +9,7 @@
 
   <exec_depend>autocal_core</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>calib_interfaces</exec_depend>
   <exec_depend>imu_bridge</exec_depend>
   <exec_depend>rotary_table</exec_depend>
@@ -16,7 +17,6 @@
   <exec_depend>calib_solver</exec_depend>
   <exec_depend>rig_sim</exec_depend>
   <exec_depend>std_srvs</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

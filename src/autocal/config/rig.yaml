@@ -2,7 +2,7 @@
 # alone with it:  ros2 run <pkg> <pkg> --ros-args --params-file rig.yaml
 # `autocal calibrate` adds the serial ports on top (--sim: the simulator's links).
 # Every parameter of a node, with its range, is in src/<pkg>/config/<pkg>.yaml; this file
-# holds what a rig's operator sets. The table limits are SYSTEM.md section 3's defaults.
+# holds what a rig's operator sets. The table limits are the defaults of docs/system.md ("The rig").
 rig_sim:
   ros__parameters:
     layout_file: ""            # empty: autocal_core's layouts/scc4.yaml
@@ -16,8 +16,8 @@ imu_bridge:
     baud: 921600
     layout_file: ""            # empty: share/autocal_core/layouts/scc4.yaml
     calibration_file: ""       # a calibration.yaml for the calibrated imu/<imu>/data streams
-    accel_noise: 0.003         # g RMS, covariance diagonals (SCC1300-D02 datasheet)
-    gyro_noise: 0.06           # deg/s RMS
+    accel_noise_g: 0.003       # g RMS, covariance diagonals (SCC1300-D02 datasheet)
+    gyro_noise_deg_s: 0.06     # deg/s RMS
 rotary_table:
   ros__parameters:
     port: /dev/ttyACM0         # ESP301 over USB; RS-232 adapters at 19200 baud
@@ -39,7 +39,7 @@ rotary_table:
 calib_solver:
   ros__parameters:
     method: sensor_model       # or correction: the source's M = A U~^T (U~ U~^T)^-1
-    earth_rate: pairing        # pairing, known (latitude, heading) or ignore
+    earth_rate: pairing        # pairing, known (latitude_deg, heading_deg) or ignore
     g_sensitivity: false
     temperature: false
     outlier_sigma: 5.0

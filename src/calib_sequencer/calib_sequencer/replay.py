@@ -47,9 +47,23 @@ def observations_from_bag(path, layout=None):
             raise recording_file.RecordingError(f"{run.bag}: no layout recorded (metadata record `layout`)")
     order = window_module.FieldOrder(layout)
     names = list(run.field_names)
-    frames = [(int(counter), order(names, values)) for counter, values in zip(run.counters, run.values)]
+    epochs = counter_epochs([(int(counter), order(names, values))
+                             for counter, values in zip(run.counters, run.values)])
     observations = []
     for spec in run.windows:
         if spec["kind"] in ("accel", "gyro"):
-            observations.extend(window_module.evaluate(spec, frames, layout))
+            epoch = spec.get("counter_epoch", 0)
+            observations.extend(window_module.evaluate(spec, epochs[epoch] if epoch < len(epochs) else [], layout))
     return observations
+
+
+def counter_epochs(frames):
+    """Frames (counter, ...) split where the sensor counter restarted (did not increase), as the run counted."""
+    epochs = [[]]
+    last = None
+    for frame in frames:
+        if last is not None and frame[0] <= last:
+            epochs.append([])
+        epochs[-1].append(frame)
+        last = frame[0]
+    return epochs

@@ -3,7 +3,8 @@
 Core (no I/O): `SensorUnit(layout, error_model, table, ...)` makes internal samples at the
 model's rate from the table's motion (`table.axis_motion(axis, times, physical=True)`, the
 Esp301Emulator or a `StaticTable`), filters and decimates them into frames, and encodes frames
-(8 x 0xFF, frame_id, float32 LE counter, one float32 LE per field).
+(8 x 0xFF, frame_id, float32 LE counter, one float32 LE per field; a layout's crc field gets the
+frame's CRC-16, autocal_core.crc).
 Emulator: `SensorUnitEmulator(unit, link_path=None, faults=LinkFaults(), truth_file=None)` paces
 the frames in real time (time.monotonic, the ESP301 emulator's clock), writes them to a pty
 (served at link_path as a symlink when given), injects link faults and keeps the truth file.
@@ -20,11 +21,12 @@ import numpy as np
 import yaml
 from scipy.signal import lfilter
 
+from autocal_core.crc import seal_rows
+from autocal_core.layout import SYNC
 from rig_sim.firmware import FirmwareChain
 from rig_sim.physics import TablePhysics
-from rig_sim.pty_link import close_pty, open_pty
+from rig_sim.pty_link import PtyEmulator
 
-SYNC = b"\xff" * 8
 TRUTH_FORMAT = "autocal-rig-truth/1"
 FAULT_KINDS = ("flipped_bytes", "dropped_frames", "truncated_frames", "garbage_inserts", "ff_runs", "reconnects")
 FAULT_LOG_LENGTH = 1000
@@ -107,6 +109,7 @@ class SensorUnit:
         self.start_time = time.monotonic() if start_time is None else float(start_time)
         self.next_sample = 0
         self.next_counter = 0
+        self._counter_base = 0          # the frame counter on the wire counts from here (restart_counter)
         self.channels = [_Channels(s, error_model.temperature.reference_c) for s in error_model.sensors.values()]
         self.temperature_fields = [(s.temperature_field, s.temperature_offset_c)
                                    for s in error_model.sensors.values() if s.temperature_field is not None]
@@ -176,28 +179,37 @@ class SensorUnit:
         first = self.next_sample
         times = self.sample_time(first + np.arange(count * self.decimation))
         values = self.chain.process(self.samples(times)).astype(np.float32)
-        counters = np.arange(self.next_counter, self.next_counter + count)
+        counters = np.arange(self.next_counter, self.next_counter + count) - self._counter_base
         self.next_sample += count * self.decimation
         self.next_counter += count
         return counters, values
 
+    def restart_counter(self):
+        """The firmware restarts its frame counter (a reset of the unit): the next frame is counted 0 again."""
+        self._counter_base = self.next_counter
+
     def encode(self, counters, values):
-        """Frames on the wire, one bytes object per frame."""
+        """Frames on the wire, one bytes object per frame (the crc field's value is replaced by the CRC)."""
         body = np.empty((len(counters), 1 + self.field_count), dtype="<f4")
         body[:, 0] = counters
         body[:, 1:] = values
-        size = body.shape[1] * 4
-        raw = body.tobytes()
-        return [self.header + raw[i * size:(i + 1) * size] for i in range(len(counters))]
+        rows = np.empty((len(counters), self.layout.frame_length), dtype=np.uint8)
+        rows[:, :len(self.header)] = np.frombuffer(self.header, dtype=np.uint8)
+        rows[:, len(self.header):] = body.view(np.uint8)
+        if self.layout.crc_span is not None:
+            seal_rows(self.layout, rows)
+        return [row.tobytes() for row in rows]
 
 
-class SensorUnitEmulator:
+class SensorUnitEmulator(PtyEmulator):
     """Streams a SensorUnit's frames in real time on a pseudo-terminal, with link faults and a truth file."""
+
+    thread_name = "sensor-unit-emulator"
 
     def __init__(self, unit, link_path=None, faults=None, truth_file=None, chunk_s=0.02, seed=0,
                  truth_extra=None):
+        super().__init__(link_path)
         self.unit = unit
-        self.link_path = str(link_path) if link_path else None
         self.faults = faults or LinkFaults()
         self.truth_file = str(truth_file) if truth_file else None
         self.truth_extra = dict(truth_extra or {})
@@ -209,47 +221,19 @@ class SensorUnitEmulator:
         self.frames_sent = 0
         self.fault_log = []
         self._lock = threading.Lock()
-        self._master = self._slave = None
-        self._slave_name = None
         self._down_until = None
         self._reconnect_request = None
-        self._running = threading.Event()
-        self._thread = None
         self._truth_dirty = False
         self._truth_written = 0.0
         self.started_at = None
 
-    # -- life cycle ---------------------------------------------------------------------
-    def start(self):
-        """Opens the pty, writes the truth file and starts streaming; returns the path clients open."""
-        if self._thread is None:
-            self._open_pty()
-            self.started_at = time.monotonic()
-            self.write_truth()
-            self._running.set()
-            self._thread = threading.Thread(target=self._run, name="sensor-unit-emulator", daemon=True)
-            self._thread.start()
-        return self.path
-
-    def stop(self):
-        """Stops streaming, closes the pty, removes the link and writes the final truth file."""
-        self._running.clear()
-        if self._thread is not None:
-            self._thread.join(5.0)
-            self._thread = None
-        self._close_pty()
+    # -- life cycle (start, stop, path: PtyEmulator's) ------------------------------------
+    def _starting(self):
+        self.started_at = time.monotonic()
         self.write_truth()
 
-    def __enter__(self):
-        self.start()
-        return self
-
-    def __exit__(self, *exc):
-        self.stop()
-
-    @property
-    def path(self):
-        return self.link_path or self._slave_name
+    def _stopped(self):
+        self.write_truth()  # the final one
 
     def reconnect(self, down_s=None):
         """Closes the port now and brings it back after down_s (default faults.reconnect_down_s)."""
@@ -262,16 +246,8 @@ class SensorUnitEmulator:
         with self._lock:
             return dict(self.counts)
 
-    # -- pty ------------------------------------------------------------------------------
-    def _open_pty(self):
-        self._master, self._slave, self._slave_name = open_pty(self.link_path)
-
-    def _close_pty(self):
-        close_pty(self._master, self._slave, self._slave_name, self.link_path)
-        self._master = self._slave = None
-
     # -- streaming ------------------------------------------------------------------------
-    def _run(self):
+    def _serve(self):
         unit = self.unit
         while self._running.is_set():
             count = self.frames_per_chunk
