@@ -153,7 +153,12 @@ def test_two_damages_and_a_cut_property(truth, tmp_path_factory, first, second, 
         end = (a + b) // 2 + 1000
         data = data[:end]
         ranges.append((end, truth.size))
-    kept, report, _ = salvage(tmp_path_factory.mktemp("p"), "two", data)
+    try:
+        kept, report, _ = salvage(tmp_path_factory.mktemp("p"), "two", data)
+    except RecordingError as error:
+        # Without its magic and without an intact chunk a file cannot be told from a foreign one.
+        assert a < 8 and not truth.expected(ranges)[0] and "not an MCAP file" in str(error)
+        return
     check(truth, kept, report, ranges)
 
 
