@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import io
 import pathlib
+import re
 import struct
 import zlib
 from typing import Iterator, Optional
@@ -26,9 +27,11 @@ RAW_FRAME_TOPIC = "/imu/raw_frame"
 STEP_EVENTS_TOPIC = "/calibration/step_events"
 START, END, ABORT = 0, 1, 2              # calib_interfaces/StepEvent.event
 MAGIC = b"\x89MCAP0\r\n"
-CHUNK, METADATA, FOOTER, DATA_END = 0x06, 0x0C, 0x02, 0x0F
+CHUNK, METADATA, FOOTER = 0x06, 0x0C, 0x02
 MAX_RECORD = 512 * 1024 * 1024           # a longer record is a corrupt length, not data
+MAX_METADATA = 64 * 1024 * 1024          # metadata holds texts (procedure, layout, parameters)
 SCAN_BLOCK = 1 << 20
+_OPENERS = re.compile(b"[\x06\x0c]")    # the opcodes a resynchronisation may land on: chunk, metadata
 
 
 class RecordingError(ValueError):
@@ -231,8 +234,15 @@ def _candidate(buf, i, pos, size):
             return compression <= 8
         data_length = struct.unpack_from("<Q", buf, i + 9 + 32 + compression)[0]
         return data_length == length - 40 - compression
-    name = struct.unpack_from("<I", buf, i + 9)[0] if i + 13 <= len(buf) else 0
-    return 8 <= length and name + 8 <= length
+    # A metadata record: name (length-prefixed), then its map's byte length, which must fill the record.
+    if length < 8 or length > MAX_METADATA or i + 13 > len(buf):
+        return 8 <= length <= MAX_METADATA
+    name = struct.unpack_from("<I", buf, i + 9)[0]
+    if name > 1024 or name + 8 > length:
+        return False
+    if i + 13 + name + 4 > len(buf):
+        return True
+    return struct.unpack_from("<I", buf, i + 13 + name)[0] == length - 8 - name
 
 
 # --- the reader ----------------------------------------------------------------------------------
@@ -303,16 +313,10 @@ class Reader:
         while pos < f.size:
             buf = f.read(pos, SCAN_BLOCK + 64)
             limit = min(len(buf), SCAN_BLOCK)
-            i = 0
-            while i < limit:
-                a, b = buf.find(b"\x06", i, limit), buf.find(b"\x0c", i, limit)
-                hits = [h for h in (a, b) if h >= 0]
-                if not hits:
-                    break
-                i = min(hits)
+            for hit in _OPENERS.finditer(buf, 0, limit):
+                i = hit.start()
                 if _candidate(buf, i, pos + i, f.size) and self._proves_itself(f, pos + i):
                     return pos + i
-                i += 1
             pos += limit
         return f.size
 
@@ -458,6 +462,49 @@ class Reader:
             s.messages_lost = (round(damaged / per_message) if per_message else 0) + s.orphaned
         if s.messages_lost == s.orphaned and s.exact:
             s.chunks_lost, s.lost_spans = (s.chunks_lost if s.indexed else 0), []
+
+
+class Recording:
+    """A bag opened for streaming its decoded messages (any topic); each pass goes through the salvage."""
+
+    def __init__(self, path):
+        self.bag = find_bag(path)
+        self.salvage = None          # the Salvage of the last complete pass
+
+    def messages(self, topics=None):
+        """The decoded messages (mcap_ros2 objects) of the topics (all when None), in file order."""
+        from mcap_ros2.decoder import DecoderFactory
+
+        reader = Reader(self.bag)
+        factory, decoders = DecoderFactory(), {}
+        for record in reader.records():
+            if type(record).__name__ != "Message":
+                continue
+            channel = reader.channels[record.channel_id]
+            if topics is not None and channel.topic not in topics:
+                continue
+            if channel.schema_id not in decoders:
+                schema = reader.schemas.get(channel.schema_id)
+                decoders[channel.schema_id] = (factory.decoder_for(channel.message_encoding, schema)
+                                               if schema is not None else None)
+            decoder = decoders[channel.schema_id]
+            if decoder is None:
+                raise RecordingError(f"{self.bag}: {channel.topic}: no decoder for {channel.message_encoding}")
+            yield decoder(record.data)
+        self.salvage = reader.salvage
+
+    @property
+    def message_count(self):
+        """Messages kept by the last complete pass (one pass is made if there was none)."""
+        if self.salvage is None:
+            for _ in self.messages(topics=()):
+                pass
+        return self.salvage.messages_kept
+
+
+def open_recording(path) -> Recording:
+    """The recording of a run directory, bag directory or .mcap file, for streaming its messages."""
+    return Recording(path)
 
 
 def bag_metadata(bag_dir) -> Optional[dict]:

@@ -203,3 +203,24 @@ def test_read_run_parses_the_recorded_layout_procedure_and_events():
     assert len(run.counters) == len(run.values) == len(run.frame_times) > 1000
     commands = recording.procedure_steps(run)
     assert {e.command for e in run.events} <= set(commands)
+
+
+def test_open_recording_streams_decoded_messages_of_a_topic(truth, tmp_path):
+    data, _ = flipped(truth.data, truth.size // 2, 200, seed=1)
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    (bag / "bag_0.mcap").write_bytes(data)
+    rec = recording.open_recording(bag)
+    states = list(rec.messages(topics=["/table/state"]))
+    assert states and hasattr(states[-1], "inner_velocity")
+    expected = truth.expected([(truth.size // 2, truth.size // 2 + 200)])[0]
+    assert rec.message_count == sum(expected.values()) and rec.salvage.damaged
+
+
+@pytest.mark.parametrize("at", [0, 3, 12, 20])
+def test_damage_before_the_metadata_records_resynchronises_on_them(truth, tmp_path, at):
+    data, hit = flipped(truth.data, at, 4, seed=at)    # the magic or the header record
+    kept, report, reader = salvage(tmp_path, "head", data)
+    assert set(reader.metadata) == {"procedure", "parameters", "layout", "plan"}
+    assert kept == truth.all and report.damaged and report.messages_lost == 0
+    assert reader.metadata["layout"]["text"].startswith(recording.read_run(RUN).layout_text[:20])
