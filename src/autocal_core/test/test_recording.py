@@ -217,9 +217,12 @@ def test_open_recording_streams_decoded_messages_of_a_topic(truth, tmp_path):
     assert rec.message_count == sum(expected.values()) and rec.salvage.damaged
 
 
+@pytest.mark.parametrize("indexed", [True, False])
 @pytest.mark.parametrize("at", [0, 3, 12, 20])
-def test_damage_before_the_metadata_records_resynchronises_on_them(truth, tmp_path, at):
+def test_damage_before_the_metadata_records_resynchronises_on_them(truth, tmp_path, at, indexed):
     data, hit = flipped(truth.data, at, 4, seed=at)    # the magic or the header record
+    if not indexed:
+        data = data[:truth.summary_start + 10]         # no summary: only the scan finds the metadata
     kept, report, reader = salvage(tmp_path, "head", data)
     assert set(reader.metadata) == {"procedure", "parameters", "layout", "plan"}
     assert kept == truth.all and report.damaged and report.messages_lost == 0
