@@ -71,24 +71,13 @@ def _scratch(output):
 
 
 def _read_bag(run):
-    """Every message of the run's bag through the project's reader; (count, last table state) or an error."""
-    bag_dir = run / "bag"
-    if not bag_dir.is_dir():
+    """Every message of the run's bag through the project's reader: (count, last table state)."""
+    from autocal_core import recording
+    if not (run / "bag").is_dir():
         return 0, None
-    try:
-        from autocal_core import recording
-        rec = recording.open_recording(run)
-        states = list(rec.messages(topics=["/table/state"]))
-        return rec.message_count, (states[-1] if states else None)
-    except (ImportError, AttributeError):
-        from mcap_ros2.reader import read_ros2_messages
-        count, last = 0, None
-        for bag in sorted(bag_dir.glob("*.mcap")):
-            for message in read_ros2_messages(str(bag)):
-                count += 1
-                if message.channel.topic == "/table/state":
-                    last = message.ros_msg
-        return count, last
+    rec = recording.open_recording(run)
+    states = list(rec.messages(topics=["/table/state"]))
+    return rec.message_count, (states[-1] if states else None)
 
 
 def _check_files(run):
