@@ -53,8 +53,8 @@ def main():
     params_file.write_text(yaml.safe_dump(params))
 
     limits = Limits.from_mapping(sequencer["table"])
-    timing = plan_module.Timing(**{k: float(sequencer[k]) for k in ("settle_time", "rate_settle_time", "stop_latency")
-                                   if k in sequencer})
+    timing = plan_module.Timing(**{k: float(sequencer[f"{k}_s"]) for k in ("settle_time", "rate_settle_time",
+                                                                           "stop_latency") if f"{k}_s" in sequencer})
     planned = plan_module.validate(procedure_module.load(procedure_path, limits), limits, timing)
 
     env = dds_environment(domain_id=random.randint(201, 232))

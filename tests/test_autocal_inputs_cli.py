@@ -76,7 +76,7 @@ def test_validate_with_a_broken_parameter_file(how, tmp_path):
     ("    seed: 1", "    seed: [1, a]", "rig_sim.seed: [1, 'a'] is not a parameter value"),
     ("    layout_file: \"\"            # empty: autocal_core", "    layout_file: [a]  #",
      "rig_sim.layout_file: ['a'] must be a file or directory name"),
-    ("    settle_time: 0.5", "    settle_time: fast", "calib_sequencer.settle_time: 'fast' (allowed: a duration >= 0 s)"),
+    ("    settle_time_s: 0.5", "    settle_time_s: fast", "calib_sequencer.settle_time_s: 'fast' (allowed: a duration >= 0 s)"),
     ("    table:\n", "    table: 7\n    old_table:\n", "calib_sequencer.table: must be a mapping"),
 ])
 def test_validate_with_wrong_values_in_the_parameter_file(entry, value, message, tmp_path):

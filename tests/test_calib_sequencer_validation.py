@@ -60,7 +60,7 @@ def test_invalid_procedures_are_refused_with_every_issue_and_nothing_recorded(no
 def test_shipped_procedures_are_found_by_name(node_processes, ros_context, tmp_path):
     # Valid procedure, but no sensor stream and no table: the run aborts before moving, with the reason.
     runs = tmp_path / "runs"
-    node_processes("calib_sequencer", ["--ros-args", "-p", f"output_root:={runs}", "-p", "server_timeout:=1.0"])
+    node_processes("calib_sequencer", ["--ros-args", "-p", f"output_root:={runs}", "-p", "server_timeout_s:=1.0"])
     client = RunClient(ros_context)
     try:
         client.wait_for_server()

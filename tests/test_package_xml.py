@@ -36,6 +36,8 @@ PYTHON_KEYS = {
     "mcap": "python3-mcap-pip",
     "mcap_ros2": "python3-mcap-ros2-support-pip",
     "rosbags": "python3-rosbags-pip",
+    "zstandard": "python3-zstandard",
+    "lz4": "python3-lz4",
 }
 # ROS packages whose Python module has the package's name (interface packages: every *_msgs,
 # *_srvs, *_interfaces module). The project's own packages are added from src/.

@@ -78,6 +78,7 @@ def test_rig_file_sets_only_parameters_the_node_declares(package, tmp_path, node
 RENAMED = {
     "imu_bridge": ("accel_noise", "accel_noise_g", 0.011),
     "calib_solver": ("latitude", "latitude_deg", 12.5),
+    "calib_sequencer": ("settle_time", "settle_time_s", 0.7),
 }
 
 

@@ -85,10 +85,14 @@ def _timing(params, params_file):
     from autocal_core.yamlfile import brief, finite_number
     section = params.get("calib_sequencer", {})
     values = {}
-    for name in (f.name for f in dataclasses.fields(Timing) if f.name in section):
-        value = finite_number(section[name])
+    for name in (f.name for f in dataclasses.fields(Timing)):
+        # The parameter is <name>_s (the old name <name> is read for one release, as the node does).
+        key = f"{name}_s" if f"{name}_s" in section else name
+        if key not in section:
+            continue
+        value = finite_number(section[key])
         if value is None or value < 0:
-            raise UserError(f"{params_file}: calib_sequencer.{name}: {brief(section[name])} "
+            raise UserError(f"{params_file}: calib_sequencer.{key}: {brief(section[key])} "
                             f"(allowed: a duration >= 0 s)")
         values[name] = value
     return Timing(**values)

@@ -47,9 +47,9 @@ calib_sequencer:
   ros__parameters:
     output_root: runs          # run directories <time>-<unit>/ go here
     layout_file: ""
-    settle_time: 0.5           # s at rest before a STATIC window
-    rate_settle_time: 0.2      # s at a steady rate before a ROTATE window
-    stream_timeout: 1.0        # s without a frame: the sensor stream is lost, the run aborts
+    settle_time_s: 0.5           # s at rest before a STATIC window
+    rate_settle_time_s: 0.2      # s at a steady rate before a ROTATE window
+    stream_timeout_s: 1.0        # s without a frame: the sensor stream is lost, the run aborts
     # The limits a procedure is validated against when the table node's cannot be read.
     table:
       max_speed: 40.0

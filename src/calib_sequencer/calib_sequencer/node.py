@@ -78,15 +78,15 @@ class Sequencer(Node):
         table = parameters.of_node(self._rig_parameters, "rotary_table") or {}
         tolerance = table.get("steady_tolerance")     # rotary_table's own, when its parameters were read
         return run_module.Settings(
-            rate_settle_time=self._param("rate_settle_time"), stop_latency=self._param("stop_latency"),
-            stream_timeout=self._param("stream_timeout"), command_margin=self._param("command_margin"),
-            server_timeout=self._param("server_timeout"),
+            rate_settle_time=self._param("rate_settle_time_s"), stop_latency=self._param("stop_latency_s"),
+            stream_timeout=self._param("stream_timeout_s"), command_margin=self._param("command_margin_s"),
+            server_timeout=self._param("server_timeout_s"),
             rate_tolerance=tolerance if isinstance(tolerance, float) else 0.1)
 
     def _timing(self):
-        return plan_module.Timing(self._param("settle_time"), self._param("rate_settle_time"),
-                                  self._param("stop_latency"), self._param("home_search_time"),
-                                  self._param("table_rotate_slack"))
+        return plan_module.Timing(self._param("settle_time_s"), self._param("rate_settle_time_s"),
+                                  self._param("stop_latency_s"), self._param("home_search_time_s"),
+                                  self._param("table_rotate_slack_s"))
 
     def _load_layout(self):
         path = self._param("layout_file")
@@ -221,7 +221,7 @@ class Sequencer(Node):
             result.success = True
             result.message = f"run complete in {run.elapsed():.1f} s; no observations to solve"
             return
-        if not self._solve.wait_for_service(timeout_sec=self._param("server_timeout")):
+        if not self._solve.wait_for_service(timeout_sec=self._param("server_timeout_s")):
             result.message = f"run recorded in {files.directory}, but calibration/solve is not available"
             return
         options = yaml.safe_load(self._param("solver_options_yaml") or "{}") or {}
@@ -235,7 +235,7 @@ class Sequencer(Node):
         future = self._solve.call_async(request)
         done = threading.Event()
         future.add_done_callback(lambda _: done.set())
-        if not parameters.wait_event(done, self._param("solve_timeout"), lambda: self._closing):
+        if not parameters.wait_event(done, self._param("solve_timeout_s"), lambda: self._closing):
             result.message = f"run recorded in {files.directory}, but calibration/solve timed out"
             return
         response = future.result()

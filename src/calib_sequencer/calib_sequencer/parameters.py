@@ -4,47 +4,58 @@ import concurrent.futures
 import threading
 import time
 
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.parameter import parameter_value_to_python
 from rotary_table.limits import Limits
 
+from autocal_core.params import Param
+from autocal_core.params import declare as declare_params
+
 from calib_sequencer.procedure import LIMIT_NAMES
 
-# name -> (default, description, lowest, highest); None: no range.
-PARAMETERS = {
-    "output_root": ("runs", "directory under which run directories <time>-<unit>/ are made", None, None),
-    "layout_file": ("", "the sensor unit's layout file; empty: autocal_core's layouts/scc4.yaml", None, None),
-    "settle_time": (0.5, "s at rest after a move before a STATIC/REMOVE_OFFSET window", 0.0, 60.0),
-    "rate_settle_time": (0.2, "s after a steady rate before a ROTATE window", 0.0, 60.0),
-    "stop_latency": (1.0, "s a rotation is held past its window (the table stops itself then)", 0.0, 10.0),
-    "home_search_time": (0.3, "s the table's home search spends at home (plan only)", 0.0, 60.0),
-    "table_rotate_slack": (0.5, "s rotary_table adds to a rotation's hold in its wrap check (plan only)", 0.0, 60.0),
-    "stream_timeout": (1.0, "s without a raw frame before the sensor stream counts as lost", 0.05, 60.0),
-    "command_margin": (20.0, "s a table action may run beyond its planned duration", 1.0, 600.0),
-    "server_timeout": (10.0, "s to wait for the table and solver servers", 0.1, 300.0),
-    "solve_timeout": (120.0, "s the solve service may take", 1.0, 3600.0),
-    "solver_options_yaml": ("", "solver options as a YAML mapping; empty: the solver's defaults", None, None),
-}
+# The run's timing (calib_sequencer.plan.Timing, run.Settings fields without the suffix), in seconds.
+TIMING = ("settle_time", "rate_settle_time", "stop_latency", "home_search_time", "table_rotate_slack",
+          "stream_timeout", "command_margin", "server_timeout", "solve_timeout")
+
+PARAMS = (
+    Param("output_root", "runs", "directory under which run directories <time>-<unit>/ are made"),
+    Param("layout_file", "", "the sensor unit's layout file; empty: autocal_core's layouts/scc4.yaml"),
+    Param("settle_time_s", 0.5, "at rest after a move before a STATIC/REMOVE_OFFSET window, s", (0.0, 60.0),
+          old="settle_time"),
+    Param("rate_settle_time_s", 0.2, "after a steady rate before a ROTATE window, s", (0.0, 60.0),
+          old="rate_settle_time"),
+    Param("stop_latency_s", 1.0, "a rotation is held past its window (the table stops itself then), s", (0.0, 10.0),
+          old="stop_latency"),
+    Param("home_search_time_s", 0.3, "the table's home search spends at home (plan only), s", (0.0, 60.0),
+          old="home_search_time"),
+    Param("table_rotate_slack_s", 0.5, "rotary_table adds to a rotation's hold in its wrap check (plan only), s",
+          (0.0, 60.0), old="table_rotate_slack"),
+    Param("stream_timeout_s", 1.0, "without a raw frame before the sensor stream counts as lost, s", (0.05, 60.0),
+          old="stream_timeout"),
+    Param("command_margin_s", 20.0, "a table action may run beyond its planned duration, s", (1.0, 600.0),
+          old="command_margin"),
+    Param("server_timeout_s", 10.0, "to wait for the table and solver servers, s", (0.1, 300.0),
+          old="server_timeout"),
+    Param("solve_timeout_s", 120.0, "the solve service may take, s", (1.0, 3600.0), old="solve_timeout"),
+    Param("solver_options_yaml", "", "solver options as a YAML mapping; empty: the solver's defaults"),
+)
 
 
 def declare(node):
-    """Declares the sequencer's parameters with their descriptions and ranges."""
-    def one(name, default, description, low=None, high=None):
-        descriptor = ParameterDescriptor(description=description)
-        if low is not None:
-            descriptor.floating_point_range = [FloatingPointRange(from_value=float(low), to_value=float(high),
-                                                                  step=0.0)]
-        node.declare_parameter(name, default, descriptor)
-
-    for name, (default, description, low, high) in PARAMETERS.items():
-        one(name, default, description, low, high)
+    """Declares the sequencer's parameters (autocal_core.params) and the fallback table limits."""
+    declare_params(node, PARAMS)
     defaults = Limits()
-    for name in LIMIT_NAMES:
-        if name != "trajectory":
-            one(f"table.{name}", float(getattr(defaults, name)),
-                f"table limit {name} the procedure is validated against", -360.0, 100000.0)
-    one("table.trajectory", defaults.trajectory, "motion profile the table runs: trapezoidal or s_curve")
+    limits = [Param(f"table.{name}", float(getattr(defaults, name)),
+                    f"table limit {name} the procedure is validated against", (-360.0, 100000.0))
+              for name in LIMIT_NAMES if name != "trajectory"]
+    limits.append(Param("table.trajectory", defaults.trajectory,
+                        "motion profile the table runs: trapezoidal or s_curve"))
+    declare_params(node, limits)
+
+
+def timing_value(node, name):
+    """A timing value (TIMING) in seconds, read under its parameter name <name>_s."""
+    return node.get_parameter(f"{name}_s").value
 
 
 def call(client, request, timeout, closing=lambda: False):
