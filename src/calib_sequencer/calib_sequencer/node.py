@@ -201,18 +201,21 @@ class Sequencer(Node):
     def _open_run(self, goal, run, goal_handle):
         topics = {self.resolve_topic_name(STEP_EVENTS): ("calib_interfaces/msg/StepEvent",
                                                          [qos_profile(durability="transient_local", depth=50)])}
-        topics.update(self.recording.topics)
-        files = RunDirectory.open(goal.output_root or self._param("output_root"), goal.unit_name, run.procedure,
-                                  run.plan, self._rig_parameters, self.layout, topics)
-        self.runner.report = Report(self, goal_handle, run, files)
+        # Under the recording's lock: a topic discovered meanwhile is either in this snapshot or added to
+        # the open bag by Recording.subscribe, never lost between the two.
         with self.runner.condition:
+            topics.update(self.recording.topics)
+            files = RunDirectory.open(goal.output_root or self._param("output_root"), goal.unit_name,
+                                      run.procedure, run.plan, self._rig_parameters, self.layout, topics)
+            self.runner.report = Report(self, goal_handle, run, files)
             self.recording.files = files
             self.runner.begin(run)
         return files
 
     def _close_run(self, run, files):
         """Closes the bag and writes the observation file; returns the CSV path (None without observations)."""
-        self.recording.files = None
+        with self.runner.condition:  # no callback writes to the bag once it is closing
+            self.recording.files = None
         self.runner.end(run)
         return files.close(run.observations)
 
@@ -252,9 +255,9 @@ class Sequencer(Node):
         The run's thread then ends at its next check; a rotation in progress stops by itself (its duration).
         """
         self._closing = True
-        files = self.recording.files
+        with self.runner.condition:
+            files, self.recording.files = self.recording.files, None
         if files is not None:
-            self.recording.files = None
             files.recorder.close()
             self.get_logger().warning(f"shutting down during run {files.directory.name}: bag closed")
         self.runner.close()

@@ -46,11 +46,13 @@ class Recording:
                 if handler is not None:
                     handler(deserialize_message(data, cls))
 
+        offered = self._offered_qos(topic)
         self.io.create_subscription(cls, topic, callback, qos, raw=True)
-        self.topics[topic] = (type_name, self._offered_qos(topic))
-        files = self.files
-        if files is not None:
-            files.recorder.add_topic(topic, type_name, offered_qos=self.topics[topic][1])
+        with self.lock:  # as the node opens a run: the topic is in its snapshot or added to its bag here
+            self.topics[topic] = (type_name, offered)
+            files = self.files
+            if files is not None:
+                files.recorder.add_topic(topic, type_name, offered_qos=offered)
 
     def _offered_qos(self, topic):
         profiles = []
