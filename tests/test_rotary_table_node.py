@@ -222,8 +222,9 @@ def test_stop_service_during_motion(table):
     t_stop = time.monotonic()
     response = client.stop()
     assert response.success, response.message
-    ab = [t for t, c in emu.commands if c == "AB" and t >= t_stop]
-    assert ab and ab[0] - t_stop < 0.5
+    # The answer may overtake the emulator's reading of AB off the pty: wait for it on the wire.
+    ab = wait_for(lambda: [t for t, c in emu.commands if c == "AB" and t >= t_stop], 5, message="AB on the wire")
+    assert ab[0] - t_stop < 0.5
     status, result = client.result(handle)
     assert status == ABORTED and result.error_code == STOPPED
     assert standing(emu)
@@ -316,20 +317,43 @@ def test_home_unwinds_the_inner_axis_the_short_way(table):
     assert time.monotonic() - t0 < 8.0, "\n".join(str(x) for x in [(round(t - t0, 3), c) for t, c in emu.commands if t >= t0 and c[1:] not in ("TP", "TV", "MD?", "MO?") and c != "TB?"])
 
 
+MOTION = ("PA", "PR", "MV", "OR", "MO")
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_shutdown_stops_the_table(ros_context, node_processes, emulator, sig):
+def test_shutdown_during_a_goal_sends_ab(ros_context, node_processes, emulator, sig):
+    """SIGINT, SIGTERM (also what a parent-death signal delivers): AB on the wire, nothing moves after it."""
     proc = start_table(node_processes, emulator)
     client = TableClient(ros_context)
     try:
         client.wait_ready()
         assert client.run("home")[0] == SUCCEEDED
-        handle = client.send("rotate", inner_rate=10.0, outer_rate=0.0, duration=0.0)
+        handle = client.send("rotate", inner_rate=10.0, outer_rate=-5.0, duration=0.0)
         wait_for(lambda: any(f.steady for f in client.feedback_of(handle)), 10, message="steady")
         t_close = time.monotonic()
         proc.process.send_signal(sig)
         assert proc.process.wait(10) == 0, proc.output()
-        assert "1ST" in sent(emulator, t_close)
-        wait_for(lambda: standing(emulator), 5, message="table standing")
+        after = sent(emulator, t_close)
+        assert "AB" in after, after
+        last_ab = len(after) - 1 - after[::-1].index("AB")
+        assert not [c for c in after[last_ab:] if c[1:3] in MOTION], after
+        assert standing(emulator)
+    finally:
+        client.close()
+        proc.close()
+
+
+def test_shutdown_at_rest_stops_with_st(ros_context, node_processes, emulator):
+    proc = start_table(node_processes, emulator)
+    client = TableClient(ros_context)
+    try:
+        client.wait_ready()
+        assert client.run("home")[0] == SUCCEEDED
+        t_close = time.monotonic()
+        proc.process.send_signal(signal.SIGTERM)
+        assert proc.process.wait(10) == 0, proc.output()
+        after = sent(emulator, t_close)
+        assert "1ST" in after and "2ST" in after and "AB" not in after, after
     finally:
         client.close()
         proc.close()

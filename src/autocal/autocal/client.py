@@ -76,6 +76,9 @@ class RigClient:
 
     def send_goal(self, name, goal, feedback=None, timeout=10.0, alive=lambda: None):
         client = self.wait_for_server(name, timeout, alive)
+        if hasattr(goal, "client") and not goal.client:
+            # A table goal names its sender: the table stops the goal should this process die.
+            goal.client = self.node.get_fully_qualified_name()
         future = client.send_goal_async(goal, feedback_callback=(lambda f: feedback(f.feedback)) if feedback else None)
         handle = self.wait(future.done, timeout, f"{name}: the goal was not answered", alive)
         handle = future.result()

@@ -303,13 +303,13 @@ def test_cable_check_rejects_exactly_the_rotations_that_would_pass_the_limit(sta
     rejected = any(i.field == "speed_oa" for i in plan.issues)
     assert rejected == (abs(end) > LIMITS.cable_wrap)
     # The plan refuses exactly what rotary_table itself would refuse for the goal the sequencer sends.
-    from rotary_table.limits import LimitError, Limits
+    from rotary_table.limits import Limits, OutOfLimitsError
 
     try:
         Limits().check_rotate(0.0, rate, timing.rate_settle_time + hold + timing.stop_latency, start,
                               timing.table_rotate_slack)
         table_rejects = False
-    except LimitError:
+    except OutOfLimitsError:
         table_rejects = True
     if abs(abs(end) - LIMITS.cable_wrap) > 1e-6:
         assert table_rejects == rejected

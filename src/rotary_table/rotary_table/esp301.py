@@ -1,4 +1,4 @@
-"""ROS-free driver of the Newport ESP301 motion controller over its serial link (ESP301.md)."""
+"""ROS-free driver of the Newport ESP301 motion controller over its serial link (docs/esp301.md)."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ __all__ = [
 ]
 
 BAUD_RATES = (19200, 921600)
-# TJ numbering (inferred in ESP301.md): 1 trapezoidal, 2 S-curve.
+# TJ numbering (inferred in docs/esp301.md): 1 trapezoidal, 2 S-curve.
 TRAJECTORY_MODES = {"trapezoidal": 1, "s_curve": 2}
 MAX_LINE = 80
 _ERROR_REPLY = re.compile(r"^(\d+)\s*,\s*(-?\d+)\s*,\s*(.*)$")
@@ -129,6 +129,11 @@ def format_number(value):
     # Short, fixed-point replies keep lines well under 80 characters and exact to the controller's 4 decimals.
     text = f"{float(value):.4f}".rstrip("0").rstrip(".")
     return "0" if text in ("-0", "") else text
+
+
+def _axes(axes):
+    """One axis number or several, as a tuple."""
+    return (int(axes),) if isinstance(axes, int) else tuple(axes)
 
 
 class Esp301:
@@ -382,9 +387,34 @@ class Esp301:
         """AB: emergency stop of every axis, written at once, not queued behind a transaction."""
         self._write("AB")
 
-    def stop(self, axes):
-        """ST on the given axes: each decelerates with its AG and stops."""
-        self.send(*(f"{a}ST" for a in axes))
+    def shutdown(self, axes, abort=True, timeout=None):
+        """Leaves the controller standing and closes the port; nothing can be sent after it.
+
+        abort: AB at once (a goal was running), and again once the transaction in flight has ended,
+        in case it was a motion command; else ST on the given axes. timeout: how long to wait for
+        that transaction (default: twice the read time-out).
+        """
+        if abort:
+            try:
+                self.abort()
+            except Esp301Error:
+                pass
+        held = self._lock.acquire(timeout=2 * self.timeout if timeout is None else timeout)
+        try:
+            if abort:
+                self.abort()
+            else:
+                self.stop(axes, check=False)
+        except Esp301Error:
+            pass
+        finally:
+            self.close()
+            if held:
+                self._lock.release()
+
+    def stop(self, axes, check=True):
+        """ST on the given axes (one or several) on one line: each decelerates with its AG and stops."""
+        self.send(*(f"{a}ST" for a in _axes(axes)), check=check)
 
     def identify(self, axes):
         version = self.query("VE?")
@@ -432,17 +462,28 @@ class Esp301:
     def move_indefinitely(self, axis, direction):
         self.send(f"{axis}MV{'+' if direction >= 0 else '-'}")
 
-    def home(self, axis, mode=1):
-        self.send(f"{axis}OR{int(mode)}")
+    def home(self, axes, mode=1):
+        """OR on the given axes (one or several) on one line: the home searches start together."""
+        self.send(*(f"{a}OR{int(mode)}" for a in _axes(axes)))
+
+    def start_motion(self, absolute=None, indefinite=None):
+        """Starts several axes on one line, so they start together.
+
+        absolute: {axis: position} (PA); indefinite: {axis: direction} (MV, the sign of direction).
+        """
+        commands = [f"{a}PA{format_number(p)}" for a, p in (absolute or {}).items()]
+        commands += [f"{a}MV{'+' if d >= 0 else '-'}" for a, d in (indefinite or {}).items()]
+        self.send(*commands)
 
     def define_position(self, axis, position):
         self.send(f"{axis}DH{format_number(position)}")
 
-    def motor_on(self, axis):
-        self.send(f"{axis}MO")
+    def motor_on(self, axes):
+        """MO on the given axes (one or several) on one line."""
+        self.send(*(f"{a}MO" for a in _axes(axes)))
 
-    def motor_off(self, axis):
-        self.send(f"{axis}MF")
+    def motor_off(self, axes):
+        self.send(*(f"{a}MF" for a in _axes(axes)))
 
     def position(self, axis):
         return self.query_number(f"{axis}TP")
@@ -457,7 +498,12 @@ class Esp301:
         return self.query_flag(f"{axis}MO?")
 
     def status(self, axis):
-        """One poll of an axis under one lock hold, so the four figures belong together."""
+        """One poll of an axis under one lock hold, so the four figures belong together.
+
+        MD? is read first: a move that ends between two of the queries then reads as still moving,
+        never as done at a position read before its end.
+        """
         with self._lock:
-            return AxisStatus(axis, self.position(axis), self.velocity(axis), self.motion_done(axis),
-                              self.motor_is_on(axis))
+            done = self.motion_done(axis)
+            position, velocity = self.position(axis), self.velocity(axis)
+            return AxisStatus(axis, position, velocity, done, self.motor_is_on(axis))

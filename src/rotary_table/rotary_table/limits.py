@@ -7,10 +7,10 @@ from dataclasses import dataclass, fields
 
 from rotary_table import profile
 
-__all__ = ["Limits", "LimitError", "LimitsError", "WrapTracker", "ABSOLUTE_BOUNDS", "MIN_SPEED"]
+__all__ = ["Limits", "LimitsConfigError", "OutOfLimitsError", "WrapTracker", "ABSOLUTE_BOUNDS", "MIN_SPEED"]
 
 MIN_SPEED = 0.1
-# The bounds the configured limits themselves must keep (SYSTEM.md section 3, stage data sheet).
+# The bounds the configured limits themselves must keep (docs/system.md, stage data sheet).
 ABSOLUTE_BOUNDS = {
     "max_speed": (0.1, 40.0),
     "min_speed": (0.1, 40.0),
@@ -27,11 +27,11 @@ ABSOLUTE_BOUNDS = {
 TRAJECTORIES = ("trapezoidal", "s_curve")
 
 
-class LimitsError(ValueError):
+class LimitsConfigError(ValueError):
     """A configured limit outside its absolute bounds; names the source, the entry and what is allowed."""
 
 
-class LimitError(ValueError):
+class OutOfLimitsError(ValueError):
     """A goal outside the limits: names the limit, the offending value and what is allowed."""
 
     def __init__(self, limit, message):
@@ -58,33 +58,33 @@ class Limits:
 
     @classmethod
     def from_mapping(cls, values, source="parameters"):
-        """Limits from a mapping (parameters, YAML), validated; LimitsError names source and entry."""
+        """Limits from a mapping (parameters, YAML), validated; LimitsConfigError names source and entry."""
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(values) - known)
         if unknown:
-            raise LimitsError(f"{source}: unknown entry {unknown[0]!r}; allowed: {sorted(known)}")
+            raise LimitsConfigError(f"{source}: unknown entry {unknown[0]!r}; allowed: {sorted(known)}")
         merged = {f.name: values.get(f.name, f.default) for f in fields(cls)}
         for name, (low, high) in ABSOLUTE_BOUNDS.items():
             value = merged[name]
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
                     or not low <= value <= high:
-                raise LimitsError(f"{source}: {name} = {value!r} is outside the absolute bounds [{low}, {high}]")
+                raise LimitsConfigError(f"{source}: {name} = {value!r} is outside the absolute bounds [{low}, {high}]")
             merged[name] = float(value)
         if merged["trajectory"] not in TRAJECTORIES:
-            raise LimitsError(f"{source}: trajectory = {merged['trajectory']!r}; allowed: {list(TRAJECTORIES)}")
+            raise LimitsConfigError(f"{source}: trajectory = {merged['trajectory']!r}; allowed: {list(TRAJECTORIES)}")
         if merged["min_speed"] > merged["max_speed"]:
-            raise LimitsError(f"{source}: min_speed = {merged['min_speed']} exceeds max_speed = "
+            raise LimitsConfigError(f"{source}: min_speed = {merged['min_speed']} exceeds max_speed = "
                               f"{merged['max_speed']}")
         if merged["travel_speed"] > merged["max_speed"]:
-            raise LimitsError(f"{source}: travel_speed = {merged['travel_speed']} exceeds max_speed = "
+            raise LimitsConfigError(f"{source}: travel_speed = {merged['travel_speed']} exceeds max_speed = "
                               f"{merged['max_speed']}")
         for axis in ("inner", "outer"):
             if merged[f"{axis}_min"] >= merged[f"{axis}_max"]:
-                raise LimitsError(f"{source}: {axis}_min = {merged[f'{axis}_min']} must be below "
+                raise LimitsConfigError(f"{source}: {axis}_min = {merged[f'{axis}_min']} must be below "
                                   f"{axis}_max = {merged[f'{axis}_max']}")
         for name in ("outer_min", "outer_max"):
             if abs(merged[name]) > merged["cable_wrap"]:
-                raise LimitsError(f"{source}: {name} = {merged[name]} lies beyond the cable wrap "
+                raise LimitsConfigError(f"{source}: {name} = {merged[name]} lies beyond the cable wrap "
                                   f"+/-{merged['cable_wrap']}")
         return cls(**merged)
 
@@ -97,24 +97,24 @@ class Limits:
 
     def _speed(self, name, value, allow_zero_default=None):
         if not math.isfinite(value):
-            raise LimitError("max_speed", f"{name} = {value} is not a number")
+            raise OutOfLimitsError("max_speed", f"{name} = {value} is not a number")
         if value == 0 and allow_zero_default is not None:
             return allow_zero_default
         if value < 0 and allow_zero_default is not None:
-            raise LimitError("min_speed", f"{name} = {value:g} deg/s: a speed is >= 0 (0: travel_speed)")
+            raise OutOfLimitsError("min_speed", f"{name} = {value:g} deg/s: a speed is >= 0 (0: travel_speed)")
         if abs(value) > self.max_speed:
-            raise LimitError("max_speed", f"{name} = {value:g} deg/s exceeds max_speed {self.max_speed:g} deg/s")
+            raise OutOfLimitsError("max_speed", f"{name} = {value:g} deg/s exceeds max_speed {self.max_speed:g} deg/s")
         if abs(value) < self.min_speed:
-            raise LimitError("min_speed", f"{name} = {value:g} deg/s is below min_speed {self.min_speed:g} deg/s")
+            raise OutOfLimitsError("min_speed", f"{name} = {value:g} deg/s is below min_speed {self.min_speed:g} deg/s")
         return abs(value)
 
     def check_move(self, inner_angle, outer_angle, speed):
-        """The speed a move_to goal runs at; LimitError when its speed or a target is outside the limits."""
+        """The speed a move_to goal runs at; OutOfLimitsError when its speed or a target is outside the limits."""
         speed = self._speed("speed", speed, allow_zero_default=self.travel_speed)
         for axis, angle in (("inner", inner_angle), ("outer", outer_angle)):
             low, high = getattr(self, f"{axis}_min"), getattr(self, f"{axis}_max")
             if not math.isfinite(angle) or not low <= angle <= high:
-                raise LimitError(f"{axis}_min/{axis}_max",
+                raise OutOfLimitsError(f"{axis}_min/{axis}_max",
                                  f"{axis}_angle = {angle:g} deg is outside the {axis} position limits "
                                  f"[{low:g}, {high:g}] deg")
         return speed
@@ -127,19 +127,19 @@ class Limits:
         at the cable wrap.
         """
         if not math.isfinite(duration) or duration < 0:
-            raise LimitError("duration", f"duration = {duration} s must be a finite number >= 0")
+            raise OutOfLimitsError("duration", f"duration = {duration} s must be a finite number >= 0")
         for name, rate in (("inner_rate", inner_rate), ("outer_rate", outer_rate)):
             if rate != 0:
                 self._speed(name, rate)
             elif not math.isfinite(rate):
-                raise LimitError("max_speed", f"{name} = {rate} is not a number")
+                raise OutOfLimitsError("max_speed", f"{name} = {rate} is not a number")
         if inner_rate == 0 and outer_rate == 0:
-            raise LimitError("min_speed", "inner_rate and outer_rate are both 0: nothing to rotate")
+            raise OutOfLimitsError("min_speed", "inner_rate and outer_rate are both 0: nothing to rotate")
         if outer_rate != 0:
             end = outer_wrap + self.rotation_travel(outer_rate, duration + slack if duration > 0 else 0.0)
             if abs(end) > self.cable_wrap:
                 what = f"{duration:g} s at " if duration > 0 else "the ramps of "
-                raise LimitError("cable_wrap",
+                raise OutOfLimitsError("cable_wrap",
                                  f"{what}outer_rate = {outer_rate:g} deg/s from the wrap {outer_wrap:.3f} deg "
                                  f"would end at {end:.3f} deg, beyond the cable wrap +/-{self.cable_wrap:g} deg")
 

@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rotary_table.limits import LimitError, Limits, LimitsError, WrapTracker
+from rotary_table.limits import Limits, LimitsConfigError, OutOfLimitsError, WrapTracker
 from rotary_table.profile import rotation
 
 LIMITS = Limits()
@@ -33,7 +33,7 @@ def test_defaults_are_system_md_section_3():
     ({"spede": 3}, ["unknown entry 'spede'", "max_speed"]),
 ])
 def test_bad_limits_name_source_entry_and_allowed(values, words):
-    with pytest.raises(LimitsError) as info:
+    with pytest.raises(LimitsConfigError) as info:
         Limits.from_mapping(values, source="src.yaml")
     for word in words:
         assert word in str(info.value)
@@ -46,7 +46,7 @@ def test_move_checks():
                         ((0, 0, 40.1), "max_speed"), ((0, 0, -5), "min_speed"), ((0, 0, 0.01), "min_speed"),
                         ((math.inf, 0, 0), "inner_min/inner_max"), ((0, math.nan, 0), "outer_min/outer_max"),
                         ((0, 0, math.nan), "max_speed")]:
-        with pytest.raises(LimitError) as info:
+        with pytest.raises(OutOfLimitsError) as info:
             LIMITS.check_move(*args)
         assert info.value.limit == limit and str(info.value).startswith("rejected: ")
 
@@ -59,7 +59,7 @@ def test_rotate_checks():
                         ((10, 0, -1, 0), "duration"), ((10, 0, math.inf, 0), "duration"),
                         ((0, 10, 40, 0), "cable_wrap"), ((0, -10, 1, -355), "cable_wrap"),
                         ((0, 40, 0, 355), "cable_wrap")]:
-        with pytest.raises(LimitError) as info:
+        with pytest.raises(OutOfLimitsError) as info:
             LIMITS.check_rotate(*args, slack=0.5)
         assert info.value.limit == limit, info.value
 
@@ -67,7 +67,7 @@ def test_rotate_checks():
 def test_until_cancelled_needs_room_for_its_ramps_only():
     # 40 deg/s: 8 deg up, 8 deg down.
     LIMITS.check_rotate(0, 40, 0.0, 343.9, slack=0.5)
-    with pytest.raises(LimitError, match="cable wrap"):
+    with pytest.raises(OutOfLimitsError, match="cable wrap"):
         LIMITS.check_rotate(0, 40, 0.0, 344.1, slack=0.5)
 
 
@@ -78,7 +78,7 @@ def test_an_accepted_rotation_stays_inside_the_wrap(wrap, rate, duration, slack,
     limits = Limits.from_mapping({"trajectory": trajectory})
     try:
         limits.check_rotate(0.0, rate, duration, wrap, slack)
-    except LimitError:
+    except OutOfLimitsError:
         return
     path = rotation(rate, duration + slack, limits.accel, limits.decel, limits.jerk_or_none)
     for i in range(201):
