@@ -49,7 +49,12 @@
             <count>20</count>
             <period><nanosec>100000000</nanosec></period>
           </initialAnnouncements>
-          <leaseDuration><sec>10</sec></leaseDuration>
+          <!-- A participant that stops announcing (its process was killed) leaves the graph after
+               the lease: the table stops a goal whose sender is gone within 1 s of the kill
+               (tests/test_rotary_table_sender.py). Announcements come several times a lease, so a
+               loaded machine that delays a few does not remove a live participant. -->
+          <leaseDuration><sec>0</sec><nanosec>700000000</nanosec></leaseDuration>
+          <leaseAnnouncement><sec>0</sec><nanosec>150000000</nanosec></leaseAnnouncement>
         </discovery_config>
       </builtin>
       <participantID>-1</participantID>
