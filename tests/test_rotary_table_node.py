@@ -333,8 +333,8 @@ def test_shutdown_during_a_goal_sends_ab(ros_context, node_processes, emulator, 
         t_close = time.monotonic()
         proc.process.send_signal(sig)
         assert proc.process.wait(10) == 0, proc.output()
+        wait_for(lambda: "AB" in sent(emulator, t_close), 5, message="AB on the wire")
         after = sent(emulator, t_close)
-        assert "AB" in after, after
         last_ab = len(after) - 1 - after[::-1].index("AB")
         assert not [c for c in after[last_ab:] if c[1:3] in MOTION], after
         assert standing(emulator)
@@ -352,7 +352,8 @@ def test_shutdown_at_rest_stops_with_st(ros_context, node_processes, emulator):
         t_close = time.monotonic()
         proc.process.send_signal(signal.SIGTERM)
         assert proc.process.wait(10) == 0, proc.output()
-        after = sent(emulator, t_close)
+        after = wait_for(lambda: "2ST" in sent(emulator, t_close) and sent(emulator, t_close), 5,
+                         message="ST on the wire")
         assert "1ST" in after and "2ST" in after and "AB" not in after, after
     finally:
         client.close()

@@ -1,0 +1,317 @@
+"""The table core without ROS, against the ESP301 emulator on a real pseudo-terminal: goals, stops, faults, races."""
+
+import logging
+import threading
+import time
+from types import SimpleNamespace
+
+import pytest
+
+from rotary_table import table as table_module
+from rotary_table.limits import Limits, LimitsConfigError
+from rotary_table.senders import Senders
+from rotary_table.table import Table, TableConfig
+
+POLL = 0.05
+MOTION = ("PA", "PR", "MV", "OR", "MO", "DH")
+
+
+def wait_for(predicate, timeout, message="condition", interval=0.01):
+    deadline = time.monotonic() + timeout
+    while True:
+        value = predicate()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"timed out after {timeout} s waiting for {message}")
+        time.sleep(interval)
+
+
+class FakeLink:
+    """The goal's sender as the core sees it (our own GoalLink protocol): a cancel flag and a feedback log."""
+
+    def __init__(self):
+        self.cancelled = False
+        self.log = []
+
+    def cancel_requested(self):
+        return self.cancelled
+
+    def feedback(self, status, steady):
+        self.log.append((dict(status), steady))
+
+
+class Goal:
+    """A goal running in its own thread, as an action server runs it."""
+
+    def __init__(self, table, kind, **fields):
+        self.link = FakeLink()
+        self.run = table.accept(kind, SimpleNamespace(**fields), self.link)
+        self.outcome = None
+        self.thread = threading.Thread(target=self._execute, args=(table,), daemon=True)
+        self.thread.start()
+
+    def _execute(self, table):
+        self.outcome = table.execute(self.run)
+
+    def result(self, timeout=30.0):
+        self.thread.join(timeout)
+        assert not self.thread.is_alive(), "the goal did not end"
+        return self.outcome
+
+    def steady(self, timeout=10.0):
+        wait_for(lambda: any(s for _, s in self.link.log), timeout, "steady rates")
+
+
+@pytest.fixture
+def emulator(tmp_path):
+    from rig_sim.esp301 import Esp301Emulator
+
+    emu = Esp301Emulator(link_path=tmp_path / "esp301")
+    emu.start()
+    yield emu
+    emu.stop()
+
+
+def make_table(emulator, **overrides):
+    values = dict(limits=Limits(), port=str(emulator.path), baud=19200, poll_period=POLL, read_timeout=1.0,
+                  reconnect_period=0.3)
+    values.update(overrides)
+    return Table(TableConfig(**values), logging.getLogger("test_table"))
+
+
+class Poller:
+    """What the node's timer does: table.poll() every poll period, in a thread of its own."""
+
+    def __init__(self, table, period=POLL):
+        self.table = table
+        self.period = period
+        self.running = True
+        self.thread = threading.Thread(target=self._loop, daemon=True)
+        self.thread.start()
+
+    def _loop(self):
+        while self.running:
+            self.table.poll()
+            time.sleep(self.period)
+
+    def stop(self):
+        self.running = False
+        self.thread.join(5)
+
+
+@pytest.fixture
+def rig(emulator):
+    """(table, emulator): connected and homed."""
+    table = make_table(emulator)
+    poller = Poller(table)
+    try:
+        wait_for(lambda: table.snapshot().connected, 10, "connected")
+        outcome = Goal(table, "home").result()
+        assert outcome.state == "succeeded", outcome.message
+        yield table, emulator
+    finally:
+        table.close()
+        poller.stop()
+
+
+def sent(emulator, since):
+    return [c for t, c in emulator.commands if t >= since]
+
+
+def standing(emulator):
+    return not emulator.axis_state(1)[2] and not emulator.axis_state(2)[2]
+
+
+def test_config_is_checked():
+    with pytest.raises(LimitsConfigError, match="baud = 38400; allowed: \\[19200, 921600\\]"):
+        TableConfig(limits=Limits(), baud=38400)
+    with pytest.raises(LimitsConfigError, match="inner_axis and outer_axis are both 2"):
+        TableConfig(limits=Limits(), inner_axis=2, outer_axis=2)
+
+
+def test_move_to_and_rotate(rig):
+    table, emu = rig
+    t0 = time.monotonic()
+    outcome = Goal(table, "move_to", inner_angle=90.0, outer_angle=-45.5, speed=20.0).result()
+    assert outcome.state == "succeeded" and outcome.code == 0, outcome.message
+    assert outcome.inner_position == pytest.approx(90.0, abs=0.01)
+    assert emu.axis_state(2)[0] == pytest.approx(-45.5, abs=1e-3)
+    # Both axes start on one line.
+    assert "1PA90" in sent(emu, t0) and "2PA-45.5" in sent(emu, t0)
+    goal = Goal(table, "rotate", inner_rate=10.0, outer_rate=-5.0, duration=0.5)
+    outcome = goal.result()
+    assert outcome.state == "succeeded", outcome.message
+    steady = [st for st, s in goal.link.log if s]
+    assert steady and all(st[1].velocity == pytest.approx(10.0, abs=0.1) for st in steady)
+    assert standing(emu)
+
+
+def test_rejected_goal_sends_nothing(rig):
+    table, emu = rig
+    before = len(emu.commands)
+    outcome = Goal(table, "rotate", inner_rate=0.0, outer_rate=10.0, duration=36.0).result()
+    assert outcome.state == "aborted" and outcome.code == table_module.REJECTED
+    assert "(limit cable_wrap)" in outcome.message
+    assert not [c for _, c in emu.commands[before:] if c[1:3] in MOTION + ("VA",)]
+
+
+def test_cancel_preemption_and_stop(rig):
+    table, emu = rig
+    goal = Goal(table, "rotate", inner_rate=-20.0, outer_rate=0.0, duration=0.0)
+    goal.steady()
+    goal.link.cancelled = True
+    table.wake()
+    outcome = goal.result()
+    assert outcome.state == "canceled" and standing(emu)
+
+    old = Goal(table, "rotate", inner_rate=15.0, outer_rate=0.0, duration=0.0)
+    old.steady()
+    new = Goal(table, "move_to", inner_angle=0.0, outer_angle=20.0, speed=0.0)
+    assert old.result().code == table_module.PREEMPTED
+    assert new.result().state == "succeeded"
+
+    goal = Goal(table, "rotate", inner_rate=30.0, outer_rate=20.0, duration=0.0)
+    goal.steady()
+    t_stop = time.monotonic()
+    assert table.stop() == (True, "AB sent: every axis stopped, every goal aborted")
+    outcome = goal.result()
+    assert outcome.code == table_module.STOPPED
+    wait_for(lambda: "AB" in sent(emu, t_stop), 5, "AB on the wire")
+    assert standing(emu)
+
+
+def test_orphaned_goal_ends_with_ab(rig):
+    table, emu = rig
+    goal = Goal(table, "rotate", inner_rate=10.0, outer_rate=-5.0, duration=0.0)
+    goal.steady()
+    t0 = time.monotonic()
+    table.orphan(goal.run, "the goal's client /x left the ROS graph")
+    outcome = goal.result()
+    assert outcome.state == "aborted" and outcome.code == table_module.CLIENT_GONE
+    assert outcome.message.startswith("the goal's client /x left the ROS graph")
+    assert wait_for(lambda: sent(emu, t0), 5, "AB on the wire")[:1] == ["AB"] and standing(emu)
+
+
+def test_status_reads_done_before_position(rig):
+    table, emu = rig
+    t0 = time.monotonic()
+    table._driver.status(1)
+    assert [c for c in sent(emu, t0) if c.startswith("1")][:4] == ["1MD?", "1TP", "1TV", "1MO?"]
+
+
+def test_short_moves_are_never_read_done_off_target(tmp_path):
+    """Slow replies and back-to-back polls (a node whose polls outlast the poll period) widen two races:
+    a poll that began after the wait's start but read the axes before the PA, and a poll that read TP
+    before the move's end and MD? after it. Either reads a move done off target."""
+    from rig_sim.esp301 import Esp301Config, Esp301Emulator
+
+    with Esp301Emulator(Esp301Config(reply_latency_s=0.04), link_path=tmp_path / "slow") as emu:
+        table = make_table(emu)
+        poller = Poller(table, period=0.0)
+        try:
+            wait_for(lambda: table.snapshot().connected, 10, "connected")
+            assert Goal(table, "home").result().state == "succeeded"
+            for i in range(14):
+                angle = 1.0 + 0.5 * (i % 2)
+                outcome = Goal(table, "move_to", inner_angle=angle, outer_angle=-angle, speed=40.0).result()
+                assert outcome.state == "succeeded", outcome.message
+        finally:
+            table.close()
+            poller.stop()
+
+
+@pytest.mark.parametrize("mode, code", [("no_reply", -1), ("garbled", -2), ("vanish", -3)])
+def test_link_loss_ends_the_goal_with_its_cause(rig, mode, code):
+    table, emu = rig
+    goal = Goal(table, "rotate", inner_rate=20.0, outer_rate=10.0, duration=0.0)
+    goal.steady()
+    emu.set_fault(mode)
+    outcome = goal.result(timeout=10.0)
+    # The first thread to see the loss gives its cause; the other thread's echo of it (a port closed
+    # under it: -3, no reply to a garbled exchange: -1) does not overwrite it.
+    assert outcome.state == "aborted" and outcome.code in {code, -1 if mode == "garbled" else code}, outcome.message
+    emu.restore()
+    wait_for(lambda: table.snapshot().connected, 15, "reconnected")
+    assert Goal(table, "move_to", inner_angle=0.0, outer_angle=0.0, speed=0.0).result().state == "succeeded"
+
+
+def test_a_goal_after_a_reconnect_is_planned_from_the_new_connection(rig):
+    """After a vanish the table kept turning until the reconnect's AB: a goal at once after the reconnect
+    must not plan from the last poll of the lost connection (a move timed for 40 deg, not 260)."""
+    table, emu = rig
+    goal = Goal(table, "rotate", inner_rate=40.0, outer_rate=0.0, duration=0.0)
+    goal.steady()
+    emu.set_fault("vanish")
+    assert goal.result(timeout=10.0).code == -3
+    stale = table.snapshot().status[1].position
+    wait_for(lambda: emu.axis_state(1)[0] > stale + 220.0, 15, "the table turning on without the node")
+    emu.restore()
+    wait_for(lambda: table.snapshot().connected, 15, "reconnected")
+    outcome = Goal(table, "move_to", inner_angle=10.0, outer_angle=0.0, speed=40.0).result()
+    assert outcome.state == "succeeded", outcome.message
+    assert emu.axis_state(1)[0] == pytest.approx(10.0, abs=1e-3)
+
+
+def test_close_during_a_goal_sends_ab_and_nothing_after(emulator):
+    table = make_table(emulator)
+    poller = Poller(table)
+    try:
+        wait_for(lambda: table.snapshot().connected, 10, "connected")
+        assert Goal(table, "home").result().state == "succeeded"
+        goal = Goal(table, "rotate", inner_rate=10.0, outer_rate=5.0, duration=0.0)
+        goal.steady()
+        t0 = time.monotonic()
+        table.close()
+        assert goal.result().code == table_module.SHUTDOWN
+        # The port is closed: what was written is on its way to the emulator.
+        wait_for(lambda: "AB" in sent(emulator, t0), 5, "AB on the wire")
+        after = sent(emulator, t0)
+        assert after and after[0] == "AB" and not [c for c in after if c[1:3] in MOTION], after
+        assert standing(emulator)
+    finally:
+        poller.stop()
+        table.close()
+
+
+def test_close_at_rest_sends_st(emulator):
+    table = make_table(emulator)
+    poller = Poller(table)
+    try:
+        wait_for(lambda: table.snapshot().connected, 10, "connected")
+        poller.stop()
+        t0 = time.monotonic()
+        table.close()
+        assert wait_for(lambda: "2ST" in sent(emulator, t0) and sent(emulator, t0), 5, "ST on the wire") \
+            == ["1ST", "2ST"]
+    finally:
+        poller.stop()
+
+
+def test_goal_while_not_connected_ends_at_once(emulator):
+    emulator.set_fault("vanish")
+    table = make_table(emulator)
+    poller = Poller(table)
+    try:
+        t0 = time.monotonic()
+        outcome = Goal(table, "home").result(timeout=10.0)
+        assert outcome.code == table_module.NOT_CONNECTED and time.monotonic() - t0 < 3.0
+        assert table.stop()[0] is False
+    finally:
+        poller.stop()
+        table.close()
+
+
+def test_senders_are_gone_only_after_being_seen():
+    named = Senders("/seq", set())
+    assert not named.gone({"/other"}, set())          # not discovered yet
+    assert not named.gone({"/seq"}, set())
+    assert named.gone({"/other"}, set())
+    assert "/seq left the ROS graph" in str(named)
+    by_feedback = Senders("", {b"a", b"b"})
+    assert not by_feedback.gone(set(), {b"a", b"c"})
+    assert not by_feedback.gone(set(), {b"b"})
+    assert by_feedback.gone(set(), {b"c"})
+    late = Senders("", set())
+    assert not late.gone(set(), set()) and not late.gone(set(), {b"x"})
+    assert late.gone(set(), set())
