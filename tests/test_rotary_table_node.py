@@ -87,14 +87,19 @@ class TableClient:
         self.thread.join(10.0)
         if self.thread.is_alive():
             raise RuntimeError("the test client's executor did not stop spinning")
+        # destroy_node leaves action clients' endpoints in the graph: they would count as goal senders.
+        for client in self.clients.values():
+            client.destroy()
         self.node.destroy_node()
 
 
-def start_table(node_processes, emulator, *params):
+def start_table(node_processes, emulator, *params, namespace=None):
     args = ["--ros-args", "--params-file", str(CONFIG), "-p", f"port:={emulator.path}", "-p", "baud:=19200",
             "-p", "poll_period:=0.05", "-p", "read_timeout:=1.0", "-p", "reconnect_period:=0.3"]
     for p in params:
         args += ["-p", p]
+    if namespace:
+        args += ["-r", f"__ns:={namespace}"]
     return node_processes("rotary_table", args)
 
 

@@ -3,6 +3,7 @@
 Run as a script, this module is that process: it sends a rotate goal and spins until killed.
 """
 
+import os
 import signal
 import sys
 import time
@@ -15,7 +16,7 @@ from test_rotary_table_node import emulator, start_table  # noqa: F401 (fixture)
 REQUIREMENT = 1.0  # s from the kill to the table stopping
 
 
-def _sender(named):
+def _sender(named, namespace):
     """The goal's sender: homes the table, then a rotate goal until cancelled, named in client or not."""
     import rclpy
     from calib_interfaces.action import Home, Rotate
@@ -23,7 +24,7 @@ def _sender(named):
     from rclpy.node import Node
 
     rclpy.init()
-    node = Node("table_goal_sender")
+    node = Node("table_goal_sender", namespace=namespace)
     name = node.get_fully_qualified_name() if named else ""
 
     def run(action_type, goal, what):
@@ -59,16 +60,21 @@ def _ab_after(emu, t0):
 
 @pytest.mark.parametrize("named", [True, False], ids=["client field", "feedback subscribers"])
 def test_killed_sender_stops_the_table(node_processes, emulator, tmp_path, named):  # noqa: F811
-    # No client of this test's own: without a client field any feedback subscriber counts as a sender.
-    proc = start_table(node_processes, emulator)
+    # A namespace of the test's own, and no client of the test's own: without a client field every
+    # subscriber of the feedback topic counts as a sender, also one another test left behind.
+    namespace = f"/sender_test_{os.getpid()}_{int(named)}"
+    proc = start_table(node_processes, emulator, namespace=namespace)
     sender = node_processes("rotary_table", name="table_goal_sender",
-                            command=[sys.executable, __file__, "named" if named else "unnamed"])
+                            command=[sys.executable, __file__, "named" if named else "unnamed", namespace])
     wait_for(lambda: "rotating" in sender.output(), 60, message="the sender's rotate goal accepted",
              processes=[sender, proc])
     wait_for(lambda: abs(emulator.axis_state(1)[1] - 10.0) < 0.1, 10, message="inner axis at its rate")
     t_kill = time.monotonic()
     sender.process.send_signal(signal.SIGKILL)
-    t_ab = wait_for(lambda: _ab_after(emulator, t_kill), 10, interval=0.005, message="AB on the wire after the kill")
+    try:
+        t_ab = wait_for(lambda: _ab_after(emulator, t_kill), 10, interval=0.005, message="AB after the kill")
+    except TimeoutError as exc:
+        raise AssertionError(f"{exc}; the node's log:\n{proc.output()[-3000:]}") from None
     print(f"kill -> AB: {t_ab - t_kill:.3f} s ({'client field' if named else 'feedback subscribers'})")
     assert t_ab - t_kill < REQUIREMENT
     assert not emulator.axis_state(1)[2] and not emulator.axis_state(2)[2]
@@ -77,4 +83,4 @@ def test_killed_sender_stops_the_table(node_processes, emulator, tmp_path, named
 
 
 if __name__ == "__main__":
-    _sender(sys.argv[1] == "named")
+    _sender(sys.argv[1] == "named", sys.argv[2])
