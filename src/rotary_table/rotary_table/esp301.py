@@ -232,10 +232,15 @@ class Esp301:
                 self._buffer.clear()
                 return raw
             left = deadline - time.monotonic()
-            if left <= 0:
-                raise NoReplyError(command, timeout)
             try:
-                chunk = port.read(max(1, port.in_waiting))
+                if left <= 0:
+                    # Past the deadline only what has already arrived counts: a thread that did not run
+                    # for a while (a loaded machine) must not call a reply sitting in the buffer lost.
+                    chunk = port.read(port.in_waiting) if port.in_waiting else b""
+                    if not chunk:
+                        raise NoReplyError(command, timeout)
+                else:
+                    chunk = port.read(max(1, port.in_waiting))
             except (serial.SerialException, OSError, TypeError, AttributeError) as exc:
                 # TypeError/AttributeError: pyserial's read on a port closed under it by another thread.
                 raise self._lost(exc, command) from exc

@@ -231,9 +231,9 @@ class RotaryTableNode(Node):
         nodes = set(self.get_fully_qualified_node_names())
         subscribers = {}
         for run, senders in watched:
-            if run.kind not in subscribers:
+            if not senders.client and run.kind not in subscribers:
                 subscribers[run.kind] = self._subscribers(run.kind)
-            if senders.gone(nodes, subscribers[run.kind]):
+            if senders.gone(nodes, subscribers.get(run.kind, set())):
                 self.get_logger().error(f"{run.kind}: {senders}; stopping the table")
                 self.table.orphan(run, str(senders))
 
