@@ -87,10 +87,8 @@ class TableClient:
         return None
 
     def _send(self, client, goal):
-        # The table goals may gain `string client` (the sender's fully qualified node name): filled once
-        # calib_interfaces has it.
-        if hasattr(goal, "client"):
-            goal.client = self.node.get_fully_qualified_name()
+        # The sender's name: the table stops a goal whose sender has left the graph (docs/contracts.md).
+        goal.client = self.node.get_fully_qualified_name()
         sent = _Goal(self.notify)
         sent.attach(client.send_goal_async(goal, feedback_callback=sent.on_feedback))
         return sent

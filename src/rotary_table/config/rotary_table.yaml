@@ -1,5 +1,5 @@
 # Defaults of the rotary_table node (ros2 run rotary_table rotary_table --ros-args --params-file this file).
-# Limits: SYSTEM.md section 3; each is checked against its absolute bounds at start-up.
+# Limits: docs/system.md ("The rig"); each is checked against its absolute bounds at start-up.
 rotary_table:
   ros__parameters:
     port: /dev/ttyACM0       # the ESP301's USB serial port; RS-232 adapters run at 19200
