@@ -34,7 +34,6 @@ def main():
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
-    from rotary_table.limits import Limits
 
     from calib_sequencer import plan as plan_module
     from calib_sequencer import procedure as procedure_module
@@ -52,7 +51,7 @@ def main():
     params_file = work / "rig.yaml"
     params_file.write_text(yaml.safe_dump(params))
 
-    limits = Limits.from_mapping(sequencer["table"])
+    limits = procedure_module.table_limits(sequencer["table"], params["rotary_table"]["ros__parameters"])
     timing = plan_module.Timing(**{k: float(sequencer[f"{k}_s"]) for k in ("settle_time", "rate_settle_time",
                                                                            "stop_latency") if f"{k}_s" in sequencer})
     planned = plan_module.validate(procedure_module.load(procedure_path, limits), limits, timing)

@@ -50,7 +50,7 @@ def main():
     emulator = Esp301Emulator(link_path=pathlib.Path(workdir.name) / "esp301")
     emulator.start()
     node = NodeProcess("rotary_table", ["--ros-args", "--params-file", str(CONFIG), "-p", f"port:={emulator.path}",
-                                        "-p", "baud:=19200", "-p", "poll_period:=0.1"], log_dir=workdir.name)
+                                        "-p", "baud:=19200", "-p", "poll_period_s:=0.1"], log_dir=workdir.name)
     context = Context()
     rclpy.init(context=context)
     client = None

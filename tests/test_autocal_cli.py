@@ -89,7 +89,7 @@ def test_calibrate_refuses_an_invalid_layout_before_starting_anything(tmp_path):
 
 def test_validate_uses_the_table_limits_of_the_rig_file(tmp_path):
     rig = yaml.safe_load((ROOT / "src" / "autocal" / "config" / "rig.yaml").read_text())
-    rig["rotary_table"]["ros__parameters"].update(max_speed=8.0, travel_speed=8.0)
+    rig["rotary_table"]["ros__parameters"].update(max_speed_deg_s=8.0, travel_speed_deg_s=8.0)
     params = tmp_path / "slow_rig.yaml"
     params.write_text(yaml.safe_dump(rig))
     done = autocal("validate", PROCEDURES / "six_position.yaml", "--params", params)

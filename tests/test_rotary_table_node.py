@@ -95,7 +95,7 @@ class TableClient:
 
 def start_table(node_processes, emulator, *params, namespace=None):
     args = ["--ros-args", "--params-file", str(CONFIG), "-p", f"port:={emulator.path}", "-p", "baud:=19200",
-            "-p", "poll_period:=0.05", "-p", "read_timeout:=1.0", "-p", "reconnect_period:=0.3"]
+            "-p", "poll_period_s:=0.05", "-p", "read_timeout_s:=1.0", "-p", "reconnect_period_s:=0.3"]
     for p in params:
         args += ["-p", p]
     if namespace:
@@ -366,11 +366,11 @@ def test_shutdown_at_rest_stops_with_st(ros_context, node_processes, emulator):
 
 
 def test_bad_parameters_end_the_node_with_a_clear_message(node_processes, emulator):
-    for param, words in (("max_speed:=50.0", ["max_speed", "40.0"]),
-                         ("travel_speed:=35.0", ["travel_speed", "exceeds max_speed"]),
+    for param, words in (("max_speed_deg_s:=50.0", ["max_speed", "40.0"]),
+                         ("travel_speed_deg_s:=35.0", ["travel_speed", "exceeds max_speed"]),
                          ("baud:=38400", ["baud", "19200", "921600"]),
                          ("trajectory:=jerky", ["trajectory", "s_curve"])):
-        proc = start_table(node_processes, emulator, param, *(["max_speed:=30.0"] if "travel" in param else []))
+        proc = start_table(node_processes, emulator, param, *(["max_speed_deg_s:=30.0"] if "travel" in param else []))
         assert proc.process.wait(20) == 2
         out = proc.output()
         assert "rotary_table: bad parameters" in out and "Traceback" not in out
@@ -379,7 +379,7 @@ def test_bad_parameters_end_the_node_with_a_clear_message(node_processes, emulat
 
 
 def test_s_curve_trajectory(ros_context, node_processes, emulator):
-    proc = start_table(node_processes, emulator, "trajectory:=s_curve", "jerk:=500.0")
+    proc = start_table(node_processes, emulator, "trajectory:=s_curve", "jerk_deg_s3:=500.0")
     client = TableClient(ros_context)
     try:
         client.wait_ready()

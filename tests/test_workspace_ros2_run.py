@@ -10,7 +10,7 @@ from rostest_support import ROOT, executable, wait_for
 # package -> the parameters the test's file sets (values unlike the defaults), for a node named after it.
 PARAMETERS = {
     "imu_bridge": lambda tmp: {"port": str(tmp / "no-such-imu-port"), "baud": 921600},
-    "rotary_table": lambda tmp: {"port": str(tmp / "no-such-table-port"), "poll_period": 0.25},
+    "rotary_table": lambda tmp: {"port": str(tmp / "no-such-table-port"), "poll_period_s": 0.25},
     "calib_sequencer": lambda tmp: {"output_root": str(tmp / "runs")},
     "calib_solver": lambda tmp: {"outlier_sigma": 7.5},
     "rig_sim": lambda tmp: {"table_link": str(tmp / "table"), "imu_link": str(tmp / "imu"), "seed": 4242},
@@ -79,6 +79,7 @@ RENAMED = {
     "imu_bridge": ("accel_noise", "accel_noise_g", 0.011),
     "calib_solver": ("latitude", "latitude_deg", 12.5),
     "calib_sequencer": ("settle_time", "settle_time_s", 0.7),
+    "rotary_table": ("poll_period", "poll_period_s", 0.25),
 }
 
 

@@ -24,18 +24,18 @@ rotary_table:
     baud: 921600
     inner_axis: 1
     outer_axis: 2
-    max_speed: 40.0            # deg/s
-    travel_speed: 30.0         # deg/s between steps
-    accel: 100.0               # deg/s^2
-    decel: 100.0               # deg/s^2
-    jerk: 1000.0               # deg/s^3 (s_curve)
+    max_speed_deg_s: 40.0            # deg/s
+    travel_speed_deg_s: 30.0         # deg/s between steps
+    accel_deg_s2: 100.0               # deg/s^2
+    decel_deg_s2: 100.0               # deg/s^2
+    jerk_deg_s3: 1000.0               # deg/s^3 (s_curve)
     trajectory: trapezoidal
-    inner_min: -180.0          # deg
-    inner_max: 180.0
-    outer_min: -180.0
-    outer_max: 180.0
-    cable_wrap: 360.0          # deg of outer-axis travel from home, every turn counted
-    poll_period: 0.1           # s
+    inner_min_deg: -180.0          # deg
+    inner_max_deg: 180.0
+    outer_min_deg: -180.0
+    outer_max_deg: 180.0
+    cable_wrap_deg: 360.0          # deg of outer-axis travel from home, every turn counted
+    poll_period_s: 0.1           # s
 calib_solver:
   ros__parameters:
     method: sensor_model       # or correction: the source's M = A U~^T (U~ U~^T)^-1
@@ -52,15 +52,15 @@ calib_sequencer:
     stream_timeout_s: 1.0        # s without a frame: the sensor stream is lost, the run aborts
     # The limits a procedure is validated against when the table node's cannot be read.
     table:
-      max_speed: 40.0
-      min_speed: 0.1
-      travel_speed: 30.0
-      accel: 100.0
-      decel: 100.0
-      jerk: 1000.0
+      max_speed_deg_s: 40.0
+      min_speed_deg_s: 0.1
+      travel_speed_deg_s: 30.0
+      accel_deg_s2: 100.0
+      decel_deg_s2: 100.0
+      jerk_deg_s3: 1000.0
       trajectory: trapezoidal
-      inner_min: -180.0
-      inner_max: 180.0
-      outer_min: -180.0
-      outer_max: 180.0
-      cable_wrap: 360.0
+      inner_min_deg: -180.0
+      inner_max_deg: 180.0
+      outer_min_deg: -180.0
+      outer_max_deg: 180.0
+      cable_wrap_deg: 360.0

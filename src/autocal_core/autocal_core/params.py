@@ -25,11 +25,12 @@ class Param:
     description: str
     range: Optional[tuple] = None
     old: Optional[str] = None      # the name before the unit-suffix convention, accepted for one release
+    read_only: bool = False        # set once at start-up (the node reads it only then)
 
     def descriptor(self):
         from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 
-        descriptor = ParameterDescriptor(description=self.description)
+        descriptor = ParameterDescriptor(description=self.description, read_only=self.read_only)
         if self.range is not None:
             low, high = self.range
             if isinstance(self.default, bool):
@@ -45,34 +46,42 @@ def declare(node, params) -> dict:
     """Declares every parameter on the node and returns {name: value}.
 
     An old name set in the node's parameter overrides (a parameter file of the previous release)
-    gives its value to the new name, unless the new name is set too, and logs a warning; a value out
-    of range or of the wrong type under either name raises rclpy's own exception, which names the
-    parameter (nodes turn it into one line and exit 2).
+    gives its value to the new name, unless the new name is set too, and logs a warning. A value out
+    of range or of the wrong type under either name raises (rclpy's own exception or ValueError), naming
+    the parameter; nodes turn it into one line and exit 2.
     """
+    from rcl_interfaces.msg import ParameterDescriptor
     from rclpy.parameter import Parameter
 
     values = {}
     for param in params:
-        node.declare_parameter(param.name, param.default, param.descriptor())
+        default, given_as_old = param.default, None
         if param.old:
-            from rcl_interfaces.msg import ParameterDescriptor
             node.declare_parameter(param.old, None, ParameterDescriptor(
-                description=f"renamed {param.name} (accepted for one release)", dynamic_typing=True))
+                description=f"renamed {param.name} (accepted for one release)", dynamic_typing=True,
+                read_only=param.read_only))
             old = node.get_parameter(param.old)
             if old.type_ != Parameter.Type.NOT_SET:
-                current = node.get_parameter(param.name).value
-                if current == param.default:
-                    value = old.value
-                    if isinstance(param.default, float) and isinstance(value, int) and not isinstance(value, bool):
-                        value = float(value)
-                    result = node.set_parameters([Parameter(param.name, value=value)])[0]
-                    if not result.successful:
-                        raise ValueError(f"parameter {param.old} (now {param.name}) = {value!r}: {result.reason}")
-                    node.get_logger().warning(
-                        f"parameter {param.old} is renamed {param.name}: the old name is read this release only")
-                else:
-                    node.get_logger().warning(
-                        f"parameters {param.old} (old name) and {param.name} both set: {param.name} is used")
-        values[param.name] = node.get_parameter(param.name).value
+                given_as_old = _as_type_of(param, old.value)
+                default = given_as_old
+        node.declare_parameter(param.name, default, param.descriptor())
+        value = node.get_parameter(param.name).value
+        if given_as_old is not None:
+            if value == given_as_old:
+                node.get_logger().warning(
+                    f"parameter {param.old} is renamed {param.name}: the old name is read this release only")
+            else:
+                node.get_logger().warning(
+                    f"parameters {param.old} (old name) and {param.name} both set: {param.name} is used")
+        values[param.name] = value
     return values
 
+
+def _as_type_of(param, value):
+    """An old name's value in the new parameter's type (an int for a float is fine), else ValueError."""
+    expected = type(param.default)
+    if expected is float and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if not isinstance(value, expected) or (expected is not bool and isinstance(value, bool)):
+        raise ValueError(f"parameter {param.old} (now {param.name}): {value!r} is not a {expected.__name__}")
+    return value

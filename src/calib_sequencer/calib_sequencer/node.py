@@ -184,7 +184,8 @@ class Sequencer(Node):
             raise run_module.Abort(f"no valid layout ({self._param('layout_file') or 'scc4.yaml'}): see the node's log")
         self._rig_parameters = parameters.graph_parameters(self, skip=(self.io.get_name(),),
                                                            callback_group=self.callbacks, closing=lambda: self._closing)
-        own = {name: self._param(f"table.{name}") for name in procedure_module.LIMIT_NAMES}
+        own = {name: self._param(f"table.{procedure_module.PARAMETER_OF[name]}")
+               for name in procedure_module.LIMIT_NAMES}
         limits = procedure_module.table_limits(own, parameters.of_node(self._rig_parameters, "rotary_table"))
         if goal.procedure_yaml:
             procedure = procedure_module.parse(goal.procedure_yaml, source="procedure_yaml", limits=limits)

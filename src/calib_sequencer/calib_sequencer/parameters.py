@@ -6,7 +6,7 @@ import time
 
 from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.parameter import parameter_value_to_python
-from rotary_table.limits import Limits
+from rotary_table.limits import PARAMETER_OF, Limits
 
 from autocal_core.params import Param
 from autocal_core.params import declare as declare_params
@@ -45,8 +45,9 @@ def declare(node):
     """Declares the sequencer's parameters (autocal_core.params) and the fallback table limits."""
     declare_params(node, PARAMS)
     defaults = Limits()
-    limits = [Param(f"table.{name}", float(getattr(defaults, name)),
-                    f"table limit {name} the procedure is validated against", (-360.0, 100000.0))
+    limits = [Param(f"table.{PARAMETER_OF[name]}", float(getattr(defaults, name)),
+                    f"table limit {name} the procedure is validated against", (-360.0, 100000.0),
+                    old=f"table.{name}")
               for name in LIMIT_NAMES if name != "trajectory"]
     limits.append(Param("table.trajectory", defaults.trajectory,
                         "motion profile the table runs: trapezoidal or s_curve"))

@@ -6,7 +6,7 @@ import math
 import pathlib
 
 import yaml
-from rotary_table.limits import Limits
+from rotary_table.limits import PARAMETER_OF, Limits
 
 COMMANDS = ("HOME", "MOVE", "REMOVE_OFFSET", "WAIT", "STATIC", "ROTATE")
 
@@ -31,9 +31,14 @@ LIMIT_NAMES = tuple(f.name for f in dataclasses.fields(Limits))
 def table_limits(fallback, table_parameters=None):
     """The limits to validate against: the rotary_table node's own parameters where it has them (name or
     limits.<name>), else the fallback mapping (the sequencer's table.* parameters); ValueError when invalid."""
-    values = {name: fallback[name] for name in LIMIT_NAMES if name in fallback}
+    # Each limit under its parameter name (max_speed_deg_s, ...) or, for one release, its old name.
+    values = {}
     for name in LIMIT_NAMES:
-        for key in (name, f"limits.{name}"):
+        for key in (name, PARAMETER_OF[name]):
+            if key in fallback:
+                values[name] = fallback[key]
+    for name in LIMIT_NAMES:
+        for key in (name, f"limits.{name}", PARAMETER_OF[name]):
             value = (table_parameters or {}).get(key)
             if value is not None and not isinstance(value, bool) and isinstance(value, (int, float, str)):
                 values[name] = value

@@ -28,15 +28,15 @@ calib_sequencer:
     # The table's limits the procedure is validated against when the rotary_table node's own
     # cannot be read (named as its parameters are; docs/system.md, source defaults).
     table:
-      max_speed: 40.0
-      min_speed: 0.1
-      travel_speed: 30.0
-      accel: 100.0
-      decel: 100.0
-      jerk: 1000.0
+      max_speed_deg_s: 40.0
+      min_speed_deg_s: 0.1
+      travel_speed_deg_s: 30.0
+      accel_deg_s2: 100.0
+      decel_deg_s2: 100.0
+      jerk_deg_s3: 1000.0
       trajectory: trapezoidal
-      inner_min: -180.0
-      inner_max: 180.0
-      outer_min: -180.0
-      outer_max: 180.0
-      cable_wrap: 360.0
+      inner_min_deg: -180.0
+      inner_max_deg: 180.0
+      outer_min_deg: -180.0
+      outer_max_deg: 180.0
+      cable_wrap_deg: 360.0

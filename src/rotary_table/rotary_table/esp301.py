@@ -160,6 +160,7 @@ class Esp301:
         self._late_errors = []
         self.startup_errors = []
         self.transactions = 0
+        self.lost_replies = 0       # replies lost or garbled once and asked for again (query)
         if open_port:
             self.open()
 
@@ -322,49 +323,85 @@ class Esp301:
             self.check(line)
 
     def query(self, command):
-        """One query, one reply line; a silent controller is asked TB? for why."""
+        """One query, one reply line; a silent controller is asked TB? for why.
+
+        A reply lost or garbled once on the line (the controller then answers TB? with no error) is
+        asked for again, once: queries only read, so asking twice changes nothing. A controller that
+        stays silent or garbled raises, and the caller treats the link as lost.
+        """
         try:
             return self._transact(command, reply=True)
-        except NoReplyError:
+        except GarbledReplyError as garbled:
+            return self._ask_again(command, garbled)
+        except NoReplyError as silent:
             # A bad query gets no reply: the FIFO knows the reason, if the controller still talks.
             try:
                 self.check(command)
             except ControllerError:
                 raise
             except Esp301Error:
-                pass
-            raise
+                raise silent from None
+            return self._ask_again(command, silent)
+
+    def _ask_again(self, command, first):
+        """The second and last try of a query; a failure raises the first try's error (its cause)."""
+        self.lost_replies += 1
+        try:
+            return self._transact(command, reply=True)
+        except (NoReplyError, GarbledReplyError):
+            raise first from None
 
     def query_number(self, command):
-        reply = self.query(command)
-        try:
-            value = float(reply.split(",")[0])
-        except ValueError:
-            self._resync = True
-            raise GarbledReplyError(command, reply) from None
-        if not math.isfinite(value):
-            raise GarbledReplyError(command, reply)
-        return value
+        return self._query_parsed(command, _number_of)
 
     def query_flag(self, command):
+        return self._query_parsed(command, _flag_of)
+
+    def _query_parsed(self, command, parse):
+        """A query whose reply must parse; a reply garbled once is asked for again (see query)."""
         reply = self.query(command)
-        if reply not in ("0", "1"):
+        value = parse(reply)
+        if value is not None:
+            return value
+        self._resync = True
+        first = GarbledReplyError(command, reply)
+        self.lost_replies += 1
+        try:
+            value = parse(self.query(command))
+        except (NoReplyError, GarbledReplyError):
+            raise first from None
+        if value is None:
             self._resync = True
-            raise GarbledReplyError(command, reply)
-        return reply == "1"
+            raise first
+        return value
 
     def read_error(self):
-        """Pops one FIFO entry with TB?: (code, timestamp, text); code 0 when the FIFO is empty."""
-        reply = self._transact("TB?", reply=True)
-        parts = [p.strip() for p in reply.split(",", 2)]
-        try:
-            code = int(parts[0])
-            stamp = int(parts[1]) if len(parts) > 1 else None
-        except ValueError:
-            self._resync = True
-            raise GarbledReplyError("TB?", reply) from None
-        text = parts[2] if len(parts) > 2 else ERROR_TEXTS.get(code, "")
-        return code, stamp, text
+        """Pops one FIFO entry with TB?: (code, timestamp, text); code 0 when the FIFO is empty.
+
+        A TB? reply lost or garbled once is asked for again (the entry it popped is gone with it; the
+        next one, or 0, answers); twice raises the first failure.
+        """
+        first = None
+        for _ in range(2):
+            try:
+                reply = self._transact("TB?", reply=True)
+            except (NoReplyError, GarbledReplyError) as exc:
+                first = first or exc
+                self.lost_replies += 1
+                continue
+            parts = [p.strip() for p in reply.split(",", 2)]
+            try:
+                code = int(parts[0])
+                stamp = int(parts[1]) if len(parts) > 1 else None
+            except ValueError:
+                self._resync = True
+                first = first or GarbledReplyError("TB?", reply)
+                self.lost_replies += 1
+                continue
+            text = parts[2] if len(parts) > 2 else ERROR_TEXTS.get(code, "")
+            return code, stamp, text
+        self.lost_replies -= 1   # the second failure was not asked again
+        raise first
 
     def errors(self, limit=12):
         """Drains the FIFO (10 deep): every pending (code, timestamp, text), oldest first."""
@@ -512,3 +549,17 @@ class Esp301:
             done = self.motion_done(axis)
             position, velocity = self.position(axis), self.velocity(axis)
             return AxisStatus(axis, position, velocity, done, self.motor_is_on(axis))
+
+
+def _number_of(reply):
+    """The first number of a reply, or None when it is not one (a garbled reply)."""
+    try:
+        value = float(reply.split(",")[0])
+    except ValueError:
+        return None
+    return value if math.isfinite(value) else None
+
+
+def _flag_of(reply):
+    """A 0/1 reply as a bool, or None when it is neither."""
+    return {"0": False, "1": True}.get(reply)

@@ -7,7 +7,8 @@ from dataclasses import dataclass, fields
 
 from rotary_table import profile
 
-__all__ = ["Limits", "LimitsConfigError", "OutOfLimitsError", "WrapTracker", "ABSOLUTE_BOUNDS", "MIN_SPEED"]
+__all__ = ["Limits", "LimitsConfigError", "OutOfLimitsError", "WrapTracker", "ABSOLUTE_BOUNDS", "MIN_SPEED",
+           "PARAMETER_OF"]
 
 MIN_SPEED = 0.1
 # The bounds the configured limits themselves must keep (docs/system.md, stage data sheet).
@@ -25,6 +26,13 @@ ABSOLUTE_BOUNDS = {
     "cable_wrap": (1.0, 360.0),
 }
 TRAJECTORIES = ("trapezoidal", "s_curve")
+# The ROS parameter that sets each limit (its unit as suffix); messages name the limit itself.
+PARAMETER_OF = {
+    "max_speed": "max_speed_deg_s", "min_speed": "min_speed_deg_s", "travel_speed": "travel_speed_deg_s",
+    "accel": "accel_deg_s2", "decel": "decel_deg_s2", "jerk": "jerk_deg_s3",
+    "inner_min": "inner_min_deg", "inner_max": "inner_max_deg", "outer_min": "outer_min_deg",
+    "outer_max": "outer_max_deg", "cable_wrap": "cable_wrap_deg", "trajectory": "trajectory",
+}
 
 
 class LimitsConfigError(ValueError):

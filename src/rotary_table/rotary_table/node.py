@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import threading
 
@@ -9,7 +10,6 @@ import rclpy
 from calib_interfaces.action import Home, MoveTo, Rotate
 from calib_interfaces.msg import TableState
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.exceptions import ParameterException
@@ -18,13 +18,61 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from rotary_table.limits import ABSOLUTE_BOUNDS, Limits, LimitsConfigError
+from autocal_core.params import Param, declare
+from rotary_table.limits import ABSOLUTE_BOUNDS, PARAMETER_OF, Limits, LimitsConfigError
 from rotary_table.senders import Senders
 from rotary_table.table import KINDS, Table, TableConfig
 
 ACTIONS = {"home": Home, "move_to": MoveTo, "rotate": Rotate}
 # How often the senders of running goals are looked for in the ROS graph (s).
 WATCH_PERIOD = 0.05
+
+
+def _limit(name, default, text):
+    return Param(PARAMETER_OF[name], default, text, ABSOLUTE_BOUNDS[name], old=name, read_only=True)
+
+
+# Every parameter read-only: the table is configured once, at start-up.
+PARAMS = (
+    Param("port", "/dev/ttyACM0", "serial port of the ESP301 (USB: /dev/ttyACM0 at 921600 baud)"),
+    Param("baud", 921600, "baud rate: 19200 (RS-232) or 921600 (USB)", (19200, 921600)),
+    Param("inner_axis", 1, "controller axis of the inner table axis (IA)", (1, 3)),
+    Param("outer_axis", 2, "controller axis of the outer table axis (OA)", (1, 3)),
+    _limit("max_speed", 40.0, "largest rate or speed a goal may ask for, deg/s"),
+    _limit("min_speed", 0.1, "smallest non-zero rate or speed a goal may ask for, deg/s"),
+    _limit("travel_speed", 30.0, "speed of moves and homing when a goal gives none, deg/s"),
+    _limit("accel", 100.0, "acceleration of every motion, deg/s^2"),
+    _limit("decel", 100.0, "deceleration of every motion and of ST, deg/s^2"),
+    _limit("jerk", 1000.0, "jerk of the S-curve trajectory, deg/s^3"),
+    Param("trajectory", "trapezoidal", "trajectory mode: trapezoidal or s_curve"),
+    _limit("inner_min", -180.0, "lowest inner position a move_to may target, deg"),
+    _limit("inner_max", 180.0, "highest inner position a move_to may target, deg"),
+    _limit("outer_min", -180.0, "lowest outer position a move_to may target, deg"),
+    _limit("outer_max", 180.0, "highest outer position a move_to may target, deg"),
+    _limit("cable_wrap", 360.0, "outer axis' total travel from home allowed by the inner axis' cable, every "
+                                "turn counted, deg"),
+    Param("poll_period_s", 0.1, "period of polling positions, rates and errors, s", (0.02, 2.0), old="poll_period"),
+    Param("read_timeout_s", 0.5, "time-out of one controller reply, s", (0.05, 10.0), old="read_timeout"),
+    Param("reconnect_period_s", 1.0, "time between attempts to reach a lost controller, s", (0.1, 60.0),
+          old="reconnect_period"),
+    Param("diagnostics_period_s", 1.0, "period of /diagnostics, s", (0.1, 60.0), old="diagnostics_period"),
+    Param("home_mode", 1, "home search mode of OR (1: home + index, 2: home switch only)", (0, 6)),
+    Param("home_timeout_s", 60.0, "longest a home search may take, s", (1.0, 600.0), old="home_timeout"),
+    Param("timeout_margin_s", 2.0, "time added to a motion's planned duration before it times out, s",
+          (0.1, 60.0), old="timeout_margin"),
+    Param("steady_tolerance_deg_s", 0.1, "largest rate error of an axis held steady, deg/s", (0.001, 5.0),
+          old="steady_tolerance"),
+    Param("position_tolerance_deg", 0.01, "largest position error of a finished move, deg", (0.0001, 1.0),
+          old="position_tolerance"),
+    Param("require_home", True, "refuse move_to and rotate until a home goal succeeded (the wrap is counted "
+                                "from home)"),
+)
+# Internal name (the table core's TableConfig, Limits) -> parameter.
+INTERNAL = {**{limit: param for limit, param in PARAMETER_OF.items()},
+            **{name: f"{name}_s" for name in ("poll_period", "read_timeout", "reconnect_period",
+                                               "diagnostics_period", "home_timeout", "timeout_margin")},
+            "steady_tolerance": "steady_tolerance_deg_s", "position_tolerance": "position_tolerance_deg"}
+
 
 
 def _f(value):
@@ -55,7 +103,7 @@ class RotaryTableNode(Node):
     def __init__(self):
         super().__init__("rotary_table")
         self._declare_parameters()
-        p = self._params = {name: self.get_parameter(name).value for name in self._names}
+        p = self._params
         limits = Limits.from_mapping({name: p[name] for name in (*ABSOLUTE_BOUNDS, "trajectory")},
                                      source="parameters of rotary_table")
         config = TableConfig(limits=limits, **{k: p[k] for k in (
@@ -85,52 +133,9 @@ class RotaryTableNode(Node):
     # ---- parameters -------------------------------------------------------------------------
 
     def _declare_parameters(self):
-        def real(name, default, low, high, text):
-            self._names.append(name)
-            self.declare_parameter(name, float(default), ParameterDescriptor(
-                description=text, read_only=True,
-                floating_point_range=[FloatingPointRange(from_value=float(low), to_value=float(high))]))
-
-        def integer(name, default, low, high, text):
-            self._names.append(name)
-            self.declare_parameter(name, int(default), ParameterDescriptor(
-                description=text, read_only=True,
-                integer_range=[IntegerRange(from_value=low, to_value=high, step=1)]))
-
-        def other(name, default, text):
-            self._names.append(name)
-            self.declare_parameter(name, default, ParameterDescriptor(description=text, read_only=True))
-
-        self._names = []
-        b = ABSOLUTE_BOUNDS
-        other("port", "/dev/ttyACM0", "serial port of the ESP301 (USB: /dev/ttyACM0 at 921600 baud)")
-        integer("baud", 921600, 19200, 921600, "baud rate: 19200 (RS-232) or 921600 (USB)")
-        integer("inner_axis", 1, 1, 3, "controller axis of the inner table axis (IA)")
-        integer("outer_axis", 2, 1, 3, "controller axis of the outer table axis (OA)")
-        real("max_speed", 40.0, *b["max_speed"], "largest rate or speed a goal may ask for (deg/s)")
-        real("min_speed", 0.1, *b["min_speed"], "smallest non-zero rate or speed a goal may ask for (deg/s)")
-        real("travel_speed", 30.0, *b["travel_speed"], "speed of moves and homing when a goal gives none (deg/s)")
-        real("accel", 100.0, *b["accel"], "acceleration of every motion (deg/s^2)")
-        real("decel", 100.0, *b["decel"], "deceleration of every motion and of ST (deg/s^2)")
-        real("jerk", 1000.0, *b["jerk"], "jerk of the S-curve trajectory (deg/s^3)")
-        other("trajectory", "trapezoidal", "trajectory mode: trapezoidal or s_curve")
-        real("inner_min", -180.0, *b["inner_min"], "lowest inner position a move_to may target (deg)")
-        real("inner_max", 180.0, *b["inner_max"], "highest inner position a move_to may target (deg)")
-        real("outer_min", -180.0, *b["outer_min"], "lowest outer position a move_to may target (deg)")
-        real("outer_max", 180.0, *b["outer_max"], "highest outer position a move_to may target (deg)")
-        real("cable_wrap", 360.0, *b["cable_wrap"],
-             "outer axis' total travel from home allowed by the inner axis' cable, every turn counted (deg)")
-        real("poll_period", 0.1, 0.02, 2.0, "period of polling positions, rates and errors (s)")
-        real("read_timeout", 0.5, 0.05, 10.0, "time-out of one controller reply (s)")
-        real("reconnect_period", 1.0, 0.1, 60.0, "time between attempts to reach a lost controller (s)")
-        real("diagnostics_period", 1.0, 0.1, 60.0, "period of /diagnostics (s)")
-        integer("home_mode", 1, 0, 6, "home search mode of OR (1: home + index, 2: home switch only)")
-        real("home_timeout", 60.0, 1.0, 600.0, "longest a home search may take (s)")
-        real("timeout_margin", 2.0, 0.1, 60.0, "time added to a motion's planned duration before it times out (s)")
-        real("steady_tolerance", 0.1, 0.001, 5.0, "largest rate error of an axis held steady (deg/s)")
-        real("position_tolerance", 0.01, 0.0001, 1.0, "largest position error of a finished move (deg)")
-        other("require_home", True, "refuse move_to and rotate until a home goal succeeded (the wrap is "
-                                    "counted from home)")
+        self._params = declare(self, [dataclasses.replace(p, read_only=True) for p in PARAMS])
+        # Internal names without the unit suffix (the table core's and the limits' own).
+        self._params.update({name: self._params[param] for name, param in INTERNAL.items()})
 
     # ---- polling and publishing -------------------------------------------------------------
 
@@ -272,7 +277,7 @@ def main(args=None):
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (LimitsConfigError, ParameterException) as exc:
+    except (LimitsConfigError, ParameterException, ValueError) as exc:
         # Bad configuration: one clear line naming the parameter and what is allowed, no traceback.
         print(f"rotary_table: bad parameters: {exc}", flush=True)
         raise SystemExit(2) from None

@@ -191,3 +191,26 @@ def test_bad_settings_rejected_before_opening():
         Esp301("/dev/null", 9600)
     with pytest.raises(PortError, match="cannot open"):
         Esp301("/nonexistent/port", 19200)
+
+
+@pytest.mark.parametrize("fault", ["lost_reply_probability", "garbled_reply_probability"])
+def test_a_reply_lost_or_garbled_once_is_asked_for_again(tmp_path, fault):
+    """A bad cable loses or garbles a reply now and then: the query is asked again, and no reading is wrong.
+
+    The emulator's faults are seeded: the same replies are hit on every run (about 3 in 100).
+    """
+    from rig_sim.esp301 import Esp301Config
+
+    emu = Esp301Emulator(Esp301Config(seed=3, **{fault: 0.03}), link_path=tmp_path / "esp301")
+    emu.start()
+    d = Esp301(emu.path, 19200, timeout=0.3)
+    try:
+        d.start_up({1: SETTINGS})
+        d.move_absolute(1, 3)
+        wait_for(lambda: d.motion_done(1), 5, message="move done")
+        readings = [d.position(1) for _ in range(60)]
+        assert readings == [pytest.approx(3.0, abs=1e-3)] * 60
+        assert d.lost_replies > 0   # replies were hit, and nothing failed
+    finally:
+        d.close()
+        emu.stop()
