@@ -184,8 +184,7 @@ class Sequencer(Node):
             raise run_module.Abort(f"no valid layout ({self._param('layout_file') or 'scc4.yaml'}): see the node's log")
         self._rig_parameters = parameters.graph_parameters(self, skip=(self.io.get_name(),),
                                                            callback_group=self.callbacks, closing=lambda: self._closing)
-        own = {name: self._param(f"table.{procedure_module.PARAMETER_OF[name]}")
-               for name in procedure_module.LIMIT_NAMES}
+        own = {n: self._param(f"table.{procedure_module.PARAMETER_OF[n]}") for n in procedure_module.LIMIT_NAMES}
         limits = procedure_module.table_limits(own, parameters.of_node(self._rig_parameters, "rotary_table"))
         if goal.procedure_yaml:
             procedure = procedure_module.parse(goal.procedure_yaml, source="procedure_yaml", limits=limits)
@@ -202,8 +201,7 @@ class Sequencer(Node):
     def _open_run(self, goal, run, goal_handle):
         topics = {self.resolve_topic_name(STEP_EVENTS): ("calib_interfaces/msg/StepEvent",
                                                          [qos_profile(durability="transient_local", depth=50)])}
-        # Under the recording's lock: a topic discovered meanwhile is either in this snapshot or added to
-        # the open bag by Recording.subscribe, never lost between the two.
+        # Under the recording's lock: a topic discovered meanwhile is in this snapshot or added by subscribe.
         with self.runner.condition:
             topics.update(self.recording.topics)
             files = RunDirectory.open(goal.output_root or self._param("output_root"), goal.unit_name,
