@@ -13,7 +13,6 @@ Prints one line per run and the counts.
 """
 
 import argparse
-import os
 import pathlib
 import shutil
 import subprocess
@@ -24,9 +23,11 @@ import time
 import yaml
 from ament_index_python.packages import get_package_prefix, get_package_share_directory
 
-from autocal_core import calibration as calibration_file
-from calib_solver import observations
-from calib_solver.report import truth_errors
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "tests"))
+from autocal_core import calibration as calibration_file  # noqa: E402
+from calib_solver import observations  # noqa: E402
+from calib_solver.report import truth_errors  # noqa: E402
+from rostest_support import processes_mentioning  # noqa: E402
 
 # Faults per frame (sensor link) and per reply (controller): rare, as on a bad cable, but
 # enough that every run meets several of each kind.
@@ -48,26 +49,6 @@ def _params_file(directory):
     path = pathlib.Path(directory) / "soak_rig.yaml"
     path.write_text(yaml.safe_dump(rig, sort_keys=False))
     return path, sorted(k for k in CONTROLLER_FAULTS if k not in sim)
-
-
-def _orphans(text):
-    """Live processes whose command line names the run's scratch directory."""
-    found = []
-    for pid in filter(str.isdigit, os.listdir("/proc")):
-        try:
-            cmdline = pathlib.Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
-        except OSError:
-            continue
-        if text in cmdline:
-            found.append(int(pid))
-    return found
-
-
-def _scratch(output):
-    for line in output.splitlines():
-        if "node logs in " in line:
-            return str(pathlib.Path(line.split("node logs in ")[1].rstrip(")")).parent)
-    return None
 
 
 def _read_bag(run):
@@ -132,7 +113,7 @@ def main():
                               capture_output=True, text=True, stdin=subprocess.DEVNULL, timeout=900)
         wall = time.monotonic() - t0
         scratch = _scratch(done.stdout + done.stderr)
-        orphans = _orphans(scratch) if scratch else []
+        orphans = processes_mentioning(scratch) if scratch else []
         run = next(iter(sorted(runs.iterdir())), None) if runs.exists() else None
         problems = _check_files(run) if run else []
         if orphans:

@@ -92,3 +92,22 @@ class NodeProcess:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def processes_mentioning(text):
+    """Pids of live processes whose command line contains text (the run's scratch directory)."""
+    found = []
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            cmdline = pathlib.Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        if text in cmdline:
+            found.append(int(pid))
+    return found
+
+
+def scratch_directory(text):
+    """The command's scratch directory (its node logs are in <scratch>/logs), from its first line."""
+    line = next(line for line in text.splitlines() if "node logs in " in line)
+    return str(pathlib.Path(line.split("node logs in ")[1].rstrip(")")).parent)

@@ -12,7 +12,7 @@ import yaml
 from mcap_ros2.reader import read_ros2_messages
 
 from autocal_core import calibration as calibration_file
-from rostest_support import ROOT, executable, ros_environment, wait_for
+from rostest_support import ROOT, executable, processes_mentioning, ros_environment, scratch_directory, wait_for
 
 SHORT = ROOT / "src" / "calib_sequencer" / "procedures" / "short.yaml"
 SCC4_TRIADS = {"gyro_lo", "gyro_hi", "acc1", "acc2", "acc3", "acc4"}
@@ -58,25 +58,6 @@ def command(tmp_path):
     yield start
     for cmd in started:
         cmd.kill()
-
-
-def processes_mentioning(text):
-    """Pids of live processes whose command line contains text (the run's scratch directory)."""
-    found = []
-    for pid in filter(str.isdigit, os.listdir("/proc")):
-        try:
-            cmdline = pathlib.Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
-        except OSError:
-            continue
-        if text in cmdline:
-            found.append(int(pid))
-    return found
-
-
-def scratch_directory(text):
-    """The command's scratch directory (its node logs are in <scratch>/logs), from its first line."""
-    line = next(line for line in text.splitlines() if "node logs in " in line)
-    return str(pathlib.Path(line.split("node logs in ")[1].rstrip(")")).parent)
 
 
 def run_directory(text):
