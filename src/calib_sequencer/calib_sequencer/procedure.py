@@ -2,10 +2,10 @@
 
 import dataclasses
 import hashlib
-import math
 import pathlib
 
 import yaml
+from autocal_core.yamlfile import InputError, brief, finite_number, key_text, one_line, parse_yaml, read_text
 from rotary_table.limits import PARAMETER_OF, Limits
 
 COMMANDS = ("HOME", "MOVE", "REMOVE_OFFSET", "WAIT", "STATIC", "ROTATE")
@@ -110,7 +110,8 @@ class Issue:
 
     def __str__(self):
         where = f"step {self.step}" if self.step is not None else "procedure"
-        return f"{where}: {self.field} = {self.value!r}: {self.message} (limit: {self.limit})"
+        # One line whatever the file holds (a key with a line break, a huge value).
+        return one_line(f"{where}: {key_text(self.field)} = {brief(self.value)}: {self.message} (limit: {self.limit})")
 
 
 class ProcedureError(ValueError):
@@ -124,7 +125,8 @@ class ProcedureError(ValueError):
 
 
 def _is_number(value):
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    """A finite YAML number (not a bool; an int too large for a float is not one)."""
+    return finite_number(value) is not None
 
 
 class _Checker:
@@ -182,18 +184,19 @@ def load(path, limits=Limits()):
     """Reads and validates a procedure file; raises ProcedureError listing every issue."""
     path = pathlib.Path(path)
     try:
-        text = path.read_text()
-    except OSError as error:
-        raise ProcedureError(str(path), [Issue(None, "file", str(path), "a readable file", str(error))]) from None
+        text = read_text(path, "procedure file")
+    except InputError as error:
+        raise ProcedureError(str(path), [Issue(None, "file", str(path), "a readable UTF-8 procedure file",
+                                               error.reason)]) from None
     return parse(text, source=str(path), limits=limits)
 
 
 def parse(text, source="<procedure>", limits=Limits()):
     """Parses and validates procedure YAML text; raises ProcedureError listing every issue."""
     try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as error:
-        raise ProcedureError(source, [Issue(None, "yaml", "", "valid YAML", str(error).replace("\n", " "))]) from None
+        data = parse_yaml(text, source)
+    except InputError as error:
+        raise ProcedureError(source, [Issue(None, "yaml", "", "valid YAML", error.reason)]) from None
     procedure = from_mapping(data, source=source, limits=limits, text=text)
     return procedure
 
