@@ -27,7 +27,7 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "tests"))
 from autocal_core import calibration as calibration_file  # noqa: E402
 from calib_solver import observations  # noqa: E402
 from calib_solver.report import truth_errors  # noqa: E402
-from rostest_support import processes_mentioning  # noqa: E402
+from rostest_support import processes_mentioning, scratch_directory  # noqa: E402
 
 # Faults per frame (sensor link) and per reply (controller): rare, as on a bad cable, but
 # enough that every run meets several of each kind.
@@ -96,23 +96,31 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=20)
     parser.add_argument("--keep", action="store_true", help="keep the run directories")
+    parser.add_argument("--layout", default="scc4_crc.yaml",
+                        help="layout of the simulated unit (default scc4_crc.yaml: frames with a checksum)")
     args = parser.parse_args()
     out = pathlib.Path(tempfile.mkdtemp(prefix="autocal-soak-"))
     params, missing = _params_file(out)
     procedure = pathlib.Path(get_package_share_directory("calib_sequencer"), "procedures", "short.yaml")
+    # Flipped bytes inside finite values are caught only by a frame checksum: the layout with one.
+    layout = pathlib.Path(get_package_share_directory("autocal_core"), "layouts", args.layout)
     autocal = pathlib.Path(get_package_prefix("autocal"), "lib", "autocal", "autocal")
-    print(f"faults: {FAULTS}; controller: "
+    print(f"layout {layout.name}; faults: {FAULTS}; controller: "
           f"{'not in this simulator: ' + ', '.join(missing) if missing else CONTROLLER_FAULTS}")
     counts = {"succeeded": 0, "failed cleanly": 0, "defects": 0}
     start = time.monotonic()
     for i in range(args.runs):
         runs = out / f"run{i:02d}"
         t0 = time.monotonic()
-        done = subprocess.run([str(autocal), "calibrate", "--sim", "--procedure", str(procedure), "--params",
+        done = subprocess.run([str(autocal), "calibrate", "--sim", "--procedure", str(procedure), "--layout", str(layout),
+                               "--params",
                                str(params), "--out", str(runs), "--seed", str(100 + i)],
                               capture_output=True, text=True, stdin=subprocess.DEVNULL, timeout=900)
         wall = time.monotonic() - t0
-        scratch = _scratch(done.stdout + done.stderr)
+        try:
+            scratch = scratch_directory(done.stdout + done.stderr)
+        except StopIteration:  # the command ended before it printed its scratch directory
+            scratch = None
         orphans = processes_mentioning(scratch) if scratch else []
         run = next(iter(sorted(runs.iterdir())), None) if runs.exists() else None
         problems = _check_files(run) if run else []
