@@ -550,12 +550,3 @@ def _number(text, nonnegative=False):
     if not math.isfinite(value) or (nonnegative and value < 0):
         raise CommandError(7)
     return value
-
-
-def __getattr__(name):
-    # rotary_table's tests still import the emulator from here; loaded on use so that the
-    # interpreter itself never imports the pty server. Remove once they import rig_sim.esp301_server.
-    if name == "Esp301Emulator":
-        from rig_sim.esp301_server import Esp301Emulator
-        return Esp301Emulator
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -4,7 +4,8 @@ import threading
 import time
 
 import pytest
-from rig_sim.esp301 import AxisConfig, Esp301Config, Esp301Emulator
+from rig_sim.esp301 import AxisConfig, Esp301Config
+from rig_sim.esp301_server import Esp301Emulator
 
 from rotary_table.esp301 import (
     AxisSettings, ControllerError, Esp301, GarbledReplyError, NoReplyError, PortError)

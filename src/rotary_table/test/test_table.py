@@ -65,7 +65,7 @@ class Goal:
 
 @pytest.fixture
 def emulator(tmp_path):
-    from rig_sim.esp301 import Esp301Emulator
+    from rig_sim.esp301_server import Esp301Emulator
 
     emu = Esp301Emulator(link_path=tmp_path / "esp301")
     emu.start()
@@ -204,7 +204,8 @@ def test_short_moves_are_never_read_done_off_target(tmp_path):
     """Slow replies and back-to-back polls (a node whose polls outlast the poll period) widen two races:
     a poll that began after the wait's start but read the axes before the PA, and a poll that read TP
     before the move's end and MD? after it. Either reads a move done off target."""
-    from rig_sim.esp301 import Esp301Config, Esp301Emulator
+    from rig_sim.esp301 import Esp301Config
+    from rig_sim.esp301_server import Esp301Emulator
 
     with Esp301Emulator(Esp301Config(reply_latency_s=0.04), link_path=tmp_path / "slow") as emu:
         table = make_table(emu)
