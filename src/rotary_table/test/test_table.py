@@ -11,20 +11,10 @@ from rotary_table import table as table_module
 from rotary_table.limits import Limits, LimitsConfigError
 from rotary_table.senders import Senders
 from rotary_table.table import Table, TableConfig
+from rostest_support import wait_for
 
 POLL = 0.05
 MOTION = ("PA", "PR", "MV", "OR", "MO", "DH")
-
-
-def wait_for(predicate, timeout, message="condition", interval=0.01):
-    deadline = time.monotonic() + timeout
-    while True:
-        value = predicate()
-        if value:
-            return value
-        if time.monotonic() > deadline:
-            raise TimeoutError(f"timed out after {timeout} s waiting for {message}")
-        time.sleep(interval)
 
 
 class FakeLink:
@@ -60,7 +50,7 @@ class Goal:
         return self.outcome
 
     def steady(self, timeout=10.0):
-        wait_for(lambda: any(s for _, s in self.link.log), timeout, "steady rates")
+        wait_for(lambda: any(s for _, s in self.link.log), timeout, message="steady rates")
 
 
 @pytest.fixture
@@ -106,7 +96,7 @@ def rig(emulator):
     table = make_table(emulator)
     poller = Poller(table)
     try:
-        wait_for(lambda: table.snapshot().connected, 10, "connected")
+        wait_for(lambda: table.snapshot().connected, 10, message="connected")
         outcome = Goal(table, "home").result()
         assert outcome.state == "succeeded", outcome.message
         yield table, emulator
@@ -177,7 +167,7 @@ def test_cancel_preemption_and_stop(rig):
     assert table.stop() == (True, "AB sent: every axis stopped, every goal aborted")
     outcome = goal.result()
     assert outcome.code == table_module.STOPPED
-    wait_for(lambda: "AB" in sent(emu, t_stop), 5, "AB on the wire")
+    wait_for(lambda: "AB" in sent(emu, t_stop), 5, message="AB on the wire")
     assert standing(emu)
 
 
@@ -190,7 +180,7 @@ def test_orphaned_goal_ends_with_ab(rig):
     outcome = goal.result()
     assert outcome.state == "aborted" and outcome.code == table_module.CLIENT_GONE
     assert outcome.message.startswith("the goal's client /x left the ROS graph")
-    assert wait_for(lambda: sent(emu, t0), 5, "AB on the wire")[:1] == ["AB"] and standing(emu)
+    assert wait_for(lambda: sent(emu, t0), 5, message="AB on the wire")[:1] == ["AB"] and standing(emu)
 
 
 def test_status_reads_done_before_position(rig):
@@ -211,7 +201,7 @@ def test_short_moves_are_never_read_done_off_target(tmp_path):
         table = make_table(emu)
         poller = Poller(table, period=0.0)
         try:
-            wait_for(lambda: table.snapshot().connected, 10, "connected")
+            wait_for(lambda: table.snapshot().connected, 10, message="connected")
             assert Goal(table, "home").result().state == "succeeded"
             for i in range(14):
                 angle = 1.0 + 0.5 * (i % 2)
@@ -233,7 +223,7 @@ def test_link_loss_ends_the_goal_with_its_cause(rig, mode, code):
     # under it: -3, no reply to a garbled exchange: -1) does not overwrite it.
     assert outcome.state == "aborted" and outcome.code in {code, -1 if mode == "garbled" else code}, outcome.message
     emu.restore()
-    wait_for(lambda: table.snapshot().connected, 15, "reconnected")
+    wait_for(lambda: table.snapshot().connected, 15, message="reconnected")
     assert Goal(table, "move_to", inner_angle=0.0, outer_angle=0.0, speed=0.0).result().state == "succeeded"
 
 
@@ -246,9 +236,9 @@ def test_a_goal_after_a_reconnect_is_planned_from_the_new_connection(rig):
     emu.set_fault("vanish")
     assert goal.result(timeout=10.0).code == -3
     stale = table.snapshot().status[1].position
-    wait_for(lambda: emu.axis_state(1)[0] > stale + 220.0, 15, "the table turning on without the node")
+    wait_for(lambda: emu.axis_state(1)[0] > stale + 220.0, 15, message="the table turning on without the node")
     emu.restore()
-    wait_for(lambda: table.snapshot().connected, 15, "reconnected")
+    wait_for(lambda: table.snapshot().connected, 15, message="reconnected")
     outcome = Goal(table, "move_to", inner_angle=10.0, outer_angle=0.0, speed=40.0).result()
     assert outcome.state == "succeeded", outcome.message
     assert emu.axis_state(1)[0] == pytest.approx(10.0, abs=1e-3)
@@ -258,7 +248,7 @@ def test_close_during_a_goal_sends_ab_and_nothing_after(emulator):
     table = make_table(emulator)
     poller = Poller(table)
     try:
-        wait_for(lambda: table.snapshot().connected, 10, "connected")
+        wait_for(lambda: table.snapshot().connected, 10, message="connected")
         assert Goal(table, "home").result().state == "succeeded"
         goal = Goal(table, "rotate", inner_rate=10.0, outer_rate=5.0, duration=0.0)
         goal.steady()
@@ -266,7 +256,7 @@ def test_close_during_a_goal_sends_ab_and_nothing_after(emulator):
         table.close()
         assert goal.result().code == table_module.SHUTDOWN
         # The port is closed: what was written is on its way to the emulator.
-        wait_for(lambda: "AB" in sent(emulator, t0), 5, "AB on the wire")
+        wait_for(lambda: "AB" in sent(emulator, t0), 5, message="AB on the wire")
         after = sent(emulator, t0)
         assert after and after[0] == "AB" and not [c for c in after if c[1:3] in MOTION], after
         assert standing(emulator)
@@ -279,11 +269,11 @@ def test_close_at_rest_sends_st(emulator):
     table = make_table(emulator)
     poller = Poller(table)
     try:
-        wait_for(lambda: table.snapshot().connected, 10, "connected")
+        wait_for(lambda: table.snapshot().connected, 10, message="connected")
         poller.stop()
         t0 = time.monotonic()
         table.close()
-        assert wait_for(lambda: "2ST" in sent(emulator, t0) and sent(emulator, t0), 5, "ST on the wire") \
+        assert wait_for(lambda: "2ST" in sent(emulator, t0) and sent(emulator, t0), 5, message="ST on the wire") \
             == ["1ST", "2ST"]
     finally:
         poller.stop()
