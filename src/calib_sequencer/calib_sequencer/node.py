@@ -182,8 +182,9 @@ class Sequencer(Node):
     def _prepare(self, goal):
         if self.layout is None:
             raise run_module.Abort(f"no valid layout ({self._param('layout_file') or 'scc4.yaml'}): see the node's log")
-        self._rig_parameters = parameters.graph_parameters(self, skip=(self.io.get_name(),),
-                                                           callback_group=self.callbacks, closing=lambda: self._closing)
+        self._rig_parameters = parameters.graph_parameters(
+            self, skip=(self.io.get_name(),), callback_group=self.callbacks, closing=lambda: self._closing,
+            timeout=parameters.timing_value(self, "server_timeout"), expect=("rotary_table",))
         own = {n: self._param(f"table.{procedure_module.PARAMETER_OF[n]}") for n in procedure_module.LIMIT_NAMES}
         limits = procedure_module.table_limits(own, parameters.of_node(self._rig_parameters, "rotary_table"))
         if goal.procedure_yaml:

@@ -94,18 +94,29 @@ def _query(lister, getter, timeout, closing):
     return found
 
 
-def graph_parameters(node, skip=(), callback_group=None, closing=lambda: False, timeout=1.0):
+def _parameter_nodes(node, skip):
+    """(name, namespace) of every node of the graph, but those in skip, that offers parameter services."""
+    # A command-line client may offer none.
+    return [(name, namespace) for name, namespace in node.get_node_names_and_namespaces()
+            if name not in skip and not name.startswith("_")
+            and any(service.endswith("/get_parameters") for service, _ in
+                    node.get_service_names_and_types_by_node(name, namespace))]
+
+
+def graph_parameters(node, skip=(), callback_group=None, closing=lambda: False, timeout=1.0, expect=()):
     """node path -> parameters of every node of the graph that offers parameter services, `node` included.
 
     The nodes are asked all at once: one after the other, discovering each node's parameter services
     added a second or two to every run's start. skip: node names not to ask (the asking process' own).
+    expect: node names the run needs (the table's limits): their parameter services are waited for up to
+    `timeout`, since discovery of a node and of its services arrive apart, and late on a loaded machine.
     """
     skip = set(skip) | {node.get_name()}
-    # Only nodes that offer parameter services (a command-line client may offer none).
-    targets = [(name, namespace) for name, namespace in node.get_node_names_and_namespaces()
-               if name not in skip and not name.startswith("_")
-               and any(service.endswith("/get_parameters") for service, _ in
-                       node.get_service_names_and_types_by_node(name, namespace))]
+    deadline = time.monotonic() + timeout
+    targets = _parameter_nodes(node, skip)
+    while (not set(expect) <= {name for name, _ in targets} and time.monotonic() < deadline and not closing()):
+        time.sleep(0.05)  # polls the graph: rclpy offers no wait for a node's services
+        targets = _parameter_nodes(node, skip)
 
     def clients(name, namespace):
         base = f"{namespace.rstrip('/')}/{name}"
