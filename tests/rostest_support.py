@@ -4,6 +4,7 @@ import os
 import pathlib
 import signal
 import subprocess
+import threading
 import time
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -111,3 +112,39 @@ def scratch_directory(text):
     """The command's scratch directory (its node logs are in <scratch>/logs), from its first line."""
     line = next(line for line in text.splitlines() if "node logs in " in line)
     return str(pathlib.Path(line.split("node logs in ")[1].rstrip(")")).parent)
+
+
+class Command:
+    """The autocal command as a process whose output lines are collected as they come."""
+
+    def __init__(self, *args, cwd, env=None):
+        self.process = subprocess.Popen([str(executable("autocal")), *map(str, args)], env=env or ros_environment(),
+                                        cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                        stdin=subprocess.DEVNULL, start_new_session=True)
+        self.lines = []
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self):
+        for line in self.process.stdout:
+            self.lines.append(line.rstrip("\n"))
+
+    @property
+    def text(self):
+        return "\n".join(self.lines)
+
+    def wait(self, timeout):
+        self.process.wait(timeout)
+        self._reader.join(5)
+        return self.process.returncode
+
+    def kill(self):
+        if self.process.poll() is None:
+            os.killpg(self.process.pid, signal.SIGKILL)
+            self.process.wait(10)
+
+
+def run_directory(text):
+    lines = [line for line in text.splitlines() if line.startswith("run directory: ")]
+    assert lines, text
+    return pathlib.Path(lines[-1].split(": ", 1)[1])

@@ -3,8 +3,6 @@
 import os
 import pathlib
 import signal
-import subprocess
-import threading
 
 import numpy as np
 import pytest
@@ -12,40 +10,11 @@ import yaml
 from mcap_ros2.reader import read_ros2_messages
 
 from autocal_core import calibration as calibration_file
-from rostest_support import ROOT, executable, processes_mentioning, ros_environment, scratch_directory, wait_for
+from rostest_support import (ROOT, Command, processes_mentioning, run_directory,
+                             scratch_directory, wait_for)
 
 SHORT = ROOT / "src" / "calib_sequencer" / "procedures" / "short.yaml"
 SCC4_TRIADS = {"gyro_lo", "gyro_hi", "acc1", "acc2", "acc3", "acc4"}
-
-
-class Command:
-    """The autocal command as a process whose output lines are collected as they come."""
-
-    def __init__(self, *args, cwd):
-        self.process = subprocess.Popen([str(executable("autocal")), *map(str, args)], env=ros_environment(),
-                                        cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                                        stdin=subprocess.DEVNULL, start_new_session=True)
-        self.lines = []
-        self._reader = threading.Thread(target=self._read, daemon=True)
-        self._reader.start()
-
-    def _read(self):
-        for line in self.process.stdout:
-            self.lines.append(line.rstrip("\n"))
-
-    @property
-    def text(self):
-        return "\n".join(self.lines)
-
-    def wait(self, timeout):
-        self.process.wait(timeout)
-        self._reader.join(5)
-        return self.process.returncode
-
-    def kill(self):
-        if self.process.poll() is None:
-            os.killpg(self.process.pid, signal.SIGKILL)
-            self.process.wait(10)
 
 
 @pytest.fixture
@@ -58,12 +27,6 @@ def command(tmp_path):
     yield start
     for cmd in started:
         cmd.kill()
-
-
-def run_directory(text):
-    lines = [line for line in text.splitlines() if line.startswith("run directory: ")]
-    assert lines, text
-    return pathlib.Path(lines[-1].split(": ", 1)[1])
 
 
 def test_calibrate_sim_short_procedure_leaves_a_complete_run_directory(command, tmp_path):

@@ -11,7 +11,8 @@ case $- in *u*) _autocal_u=1; set +u ;; *) _autocal_u= ;; esac
 source "$_autocal_root/install/setup.bash"
 [ -n "$_autocal_u" ] && set -u
 export RMW_IMPLEMENTATION=rmw_fastrtps_cpp
-export FASTRTPS_DEFAULT_PROFILES_FILE="$_autocal_root/src/autocal/config/fastdds_localhost.xml"
+# The loopback-only profile, unless a lab profile was chosen (autocal lab-profile, AUTOCAL_DDS_PROFILE).
+export FASTRTPS_DEFAULT_PROFILES_FILE="${AUTOCAL_DDS_PROFILE:-$_autocal_root/src/autocal/config/fastdds_localhost.xml}"
 export FASTDDS_DEFAULT_PROFILES_FILE="$FASTRTPS_DEFAULT_PROFILES_FILE"
 # Not ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: with it rmw_fastrtps opens sockets on every
 # interface despite the profile (seen with Jazzy's wheels); the profile alone keeps them on loopback.

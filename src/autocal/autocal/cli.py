@@ -13,6 +13,11 @@ METHOD_HELP = ("sensor_model: weighted least squares of the sensor model raw = S
                "correction: the source's least squares of the correction true = M [raw; 1]")
 
 
+def _rig_option(parser):
+    parser.add_argument("--rig", metavar="NAME", help="the rig's namespace: its nodes, topics, services and actions "
+                        "under /NAME/ (default: none, the root namespace)")
+
+
 def _parser():
     parser = argparse.ArgumentParser(
         prog="autocal", description="Automatic calibration of inertial sensors on a two-axis rotary table.")
@@ -22,12 +27,16 @@ def _parser():
     where = cal.add_mutually_exclusive_group()
     where.add_argument("--sim", action="store_true", help="start the simulated rig (no hardware)")
     where.add_argument("--imu-port", metavar="P", help="serial port of the sensor unit (real rig)")
+    where.add_argument("--attach", action="store_true",
+                       help="run on a graph already running in this ROS domain (autocal up, here or on another "
+                       "machine of the lab): start no node")
     cal.add_argument("--table-port", metavar="P", help="serial port of the ESP301 (real rig)")
     cal.add_argument("--procedure", metavar="F", help="procedure file (default: the six-position procedure)")
     cal.add_argument("--layout", metavar="F", help="layout file of the sensor unit (default: the rig file's)")
     cal.add_argument("--params", metavar="F", help="rig parameter file (default: the installed config/rig.yaml)")
     cal.add_argument("--out", metavar="DIR", help="root of the run directories (default: ./runs)")
     cal.add_argument("--unit", metavar="NAME", help="name of the unit under calibration (default: sim or unit)")
+    _rig_option(cal)
     cal.add_argument("--seed", type=int, help="simulated rig: seed of the error model and the noise")
 
     up = sub.add_parser("up", help="start the rig's node graph and keep it running (for table/live)")
@@ -37,6 +46,7 @@ def _parser():
     up.add_argument("--table-port", metavar="P")
     up.add_argument("--layout", metavar="F")
     up.add_argument("--params", metavar="F")
+    _rig_option(up)
 
     solve = sub.add_parser("solve", help="the solver alone on an observation file")
     solve.add_argument("observations", metavar="OBSERVATIONS.csv")
@@ -64,6 +74,7 @@ def _parser():
     val.add_argument("--params", metavar="F", help="rig parameter file whose table limits apply")
 
     table = sub.add_parser("table", help="manual controls of a running table node")
+    _rig_option(table)
     tsub = table.add_subparsers(dest="table_command", required=True, metavar="ACTION")
     tsub.add_parser("home", help="drive both axes to zero")
     move = tsub.add_parser("move", help="move to a pose")
@@ -77,7 +88,15 @@ def _parser():
     tsub.add_parser("stop", help="stop every axis at once")
     tsub.add_parser("state", help="print the table's state")
 
+    lab = sub.add_parser("lab-profile", help="write the Fast DDS profile of a lab: unicast discovery of the listed "
+                         "peers on one interface, no multicast (select it with AUTOCAL_DDS_PROFILE)")
+    lab.add_argument("--interface", required=True, metavar="IF", help="the network interface every socket binds")
+    lab.add_argument("--peer", action="append", default=[], metavar="ADDR",
+                     help="IPv4 address of another machine of the lab (repeat for each)")
+    lab.add_argument("--out", metavar="F", help="profile file to write (default: fastdds_lab.xml)")
+
     live = sub.add_parser("live", help="live view of the sensor fields marked show")
+    _rig_option(live)
     live.add_argument("--layout", metavar="F", help="layout file (default: the installed scc4 layout)")
     live.add_argument("--all", action="store_true", help="every field, not only those marked show")
     live.add_argument("--frames", type=int, metavar="N", help="print N frames, then end (default: until Ctrl-C)")

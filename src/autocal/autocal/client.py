@@ -21,11 +21,12 @@ class ClientError(RuntimeError):
 class RigClient:
     """Spins its own node in a background thread; every call waits with a time-out."""
 
-    def __init__(self, name="autocal_cli"):
+    def __init__(self, name="autocal_cli", namespace="/"):
         self.context = Context()
         rclpy.init(context=self.context, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
         # No parameter services: nothing of this client belongs in the run's recorded parameters.
-        self.node = Node(name, context=self.context, start_parameter_services=False)
+        # In the rig's namespace (--rig): its relative names (table/stop, imu/raw_frame...) are that rig's.
+        self.node = Node(name, namespace=namespace, context=self.context, start_parameter_services=False)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, daemon=True)

@@ -22,7 +22,7 @@ class UserError(RuntimeError):
 
 def run(args):
     handler = {"calibrate": calibrate, "up": up, "solve": solve, "recalibrate": recalibrate, "recover": recover,
-               "validate": validate, "table": table, "live": live}[args.command]
+               "validate": validate, "table": table, "live": live, "lab-profile": lab_profile}[args.command]
     return handler(args)
 
 
@@ -117,9 +117,11 @@ class _Rig:
 
     def __init__(self, args, params_file, params, layout, work):
         self.sim = bool(args.sim)
-        if not self.sim and not (args.imu_port and args.table_port):
-            raise UserError("name the rig: --sim, or both --imu-port P and --table-port P")
-        for port in ([] if self.sim else [args.imu_port, args.table_port]):
+        # --attach: the graph runs already (autocal up, maybe on another machine of the lab); none is started.
+        self.attached = bool(getattr(args, "attach", False))
+        if not (self.sim or self.attached) and not (args.imu_port and args.table_port):
+            raise UserError("name the rig: --sim, both --imu-port P and --table-port P, or --attach")
+        for port in ([] if self.sim or self.attached else [args.imu_port, args.table_port]):
             if not pathlib.Path(port).exists():
                 raise UserError(f"{port}: no such serial port")
         self.work = pathlib.Path(work)
@@ -127,11 +129,12 @@ class _Rig:
         os.environ.update({k: v for k, v in self.env.items() if k.startswith(("RMW_", "FASTRTPS_", "FASTDDS_"))})
         os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
         os.environ["ROS_DOMAIN_ID"] = self.env["ROS_DOMAIN_ID"]
-        self.graph = Graph(params_file, self.work / "logs", self.env)
+        self.namespace = _namespace(args)
+        self.graph = Graph(params_file, self.work / "logs", self.env, self.namespace)
         self.layout = layout
         self.truth_file = self.work / "truth.yaml"
-        self.imu_port = str(self.work / "imu") if self.sim else args.imu_port
-        self.table_port = str(self.work / "table") if self.sim else args.table_port
+        self.imu_port = str(self.work / "imu") if self.sim else args.imu_port or "the running graph's sensor unit"
+        self.table_port = str(self.work / "table") if self.sim else args.table_port or "the running graph's table"
         self.seed = getattr(args, "seed", None)
 
     def alive(self):
@@ -142,6 +145,8 @@ class _Rig:
             raise UserError(f"node {name} ended (exit {code}); its log {self.graph.log_dir / (name + '.log')}:\n{tail}")
 
     def start(self, nodes=("imu_bridge", "rotary_table", "calib_solver", "calib_sequencer")):
+        if self.attached:
+            return
         try:
             if self.sim:
                 overrides = {"table_link": self.table_port, "imu_link": self.imu_port,
@@ -170,6 +175,14 @@ class _Rig:
         self.graph.stop()
 
 
+def _namespace(args):
+    """The namespace of the rig a command works on (--rig NAME: /NAME; none: the root)."""
+    try:
+        return rig.rig_namespace(getattr(args, "rig", None))
+    except rig.RigConfigError as exc:
+        raise UserError(str(exc)) from None
+
+
 def _check_hardware(client, rig_):
     from autocal.client import ClientError
     try:
@@ -196,7 +209,7 @@ def calibrate(args):
     work = pathlib.Path(tempfile.mkdtemp(prefix="autocal-"))
     rig_ = _Rig(args, params_file, params, layout, work)
     print(f"autocal: {plan.procedure.name}: {len(plan.steps)} steps, planned {plan.total_time:.0f} s on the "
-          f"{'simulated rig' if rig_.sim else 'rig at ' + rig_.imu_port + ', ' + rig_.table_port} "
+          f"{_rig_text(rig_)} "
           f"(ROS_DOMAIN_ID {rig_.env['ROS_DOMAIN_ID']}, node logs in {rig_.graph.log_dir})", flush=True)
     from autocal.client import ClientError, RigClient
     from calib_interfaces.action import RunProcedure
@@ -205,10 +218,14 @@ def calibrate(args):
     result = None
     try:
         rig_.start()
-        client = RigClient()
+        client = RigClient(namespace=rig_.namespace)
         _check_hardware(client, rig_)
         progress = Progress()
-        goal = RunProcedure.Goal(procedure_file=str(procedure.resolve()), output_root=str(out), unit_name=unit)
+        goal = RunProcedure.Goal(output_root=str(out), unit_name=unit)
+        if rig_.attached:  # the graph may run on another machine: the procedure goes as text
+            goal.procedure_yaml = procedure.read_text()
+        else:
+            goal.procedure_file = str(procedure.resolve())
         try:
             handle = client.send_goal("run_procedure", goal, progress.update, SERVER_TIMEOUT, rig_.alive)
             result = client.result(handle, plan.total_time * 3 + 300.0, rig_.alive)
@@ -227,6 +244,12 @@ def calibrate(args):
             client.close()
         rig_.stop()
         _keep_with_run(result, rig_, work)
+
+
+def _rig_text(rig_):
+    if rig_.attached:
+        return f"running graph (namespace {rig_.namespace})"
+    return "simulated rig" if rig_.sim else f"rig at {rig_.imu_port}, {rig_.table_port}"
 
 
 def _interrupt(client, handle):
@@ -373,20 +396,38 @@ def validate(args):
     return 0
 
 
+def lab_profile(args):
+    """Writes the lab's DDS profile for this machine and says how to choose it."""
+    from autocal import lab_profile as lab
+    try:
+        text = lab.profile_xml(lab.interface_address(args.interface), args.peer)
+    except lab.LabProfileError as exc:
+        raise UserError(str(exc)) from None
+    out = pathlib.Path(args.out or "fastdds_lab.xml").resolve()
+    try:
+        out.write_text(text)
+    except OSError as exc:
+        raise UserError(f"{out}: cannot write the profile ({exc.strerror})") from None
+    print(f"lab profile: {out}\nchoose it for every autocal command and node of this machine:\n"
+          f"  export AUTOCAL_DDS_PROFILE={out}")
+    return 0
+
+
 # --- manual controls ----------------------------------------------------------------------------
 
-def _client():
+def _client(args):
     from autocal.client import RigClient
+    namespace = _namespace(args)
     env = dds_environment()
     os.environ.update({k: v for k, v in env.items() if k.startswith(("RMW_", "FASTRTPS_", "FASTDDS_", "ROS_"))})
     os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
-    return RigClient()
+    return RigClient(namespace=namespace)
 
 
 def table(args):
     from autocal.client import ClientError
     from calib_interfaces.action import Home, MoveTo, Rotate
-    client = _client()
+    client = _client(args)
     handle = None
     try:
         if args.table_command == "stop":
@@ -444,7 +485,7 @@ def live(args):
     except (LayoutError, OSError) as exc:
         raise UserError(str(exc)) from None
     shown = [f.name for f in layout.fields if args.all or f.show]
-    client = _client()
+    client = _client(args)
     try:
         try:
             client.wait(lambda: client.frame, 10.0, "sensor silent: no imu/raw_frame within 10 s: is imu_bridge "

@@ -37,10 +37,20 @@ def _dies_with(parent_pid):
     return preexec
 
 
+def dds_profile():
+    """The Fast DDS profile of every node: AUTOCAL_DDS_PROFILE (a lab profile, `autocal lab-profile`), else the
+    loopback-only one the project ships."""
+    chosen = os.environ.get("AUTOCAL_DDS_PROFILE")
+    if chosen:
+        return pathlib.Path(chosen)
+    return pathlib.Path(get_package_share_directory("autocal"), "config", "fastdds_localhost.xml")
+
+
 def dds_environment(domain_id=None):
-    """The environment of every node: loopback-only Fast DDS and the given (or current) domain."""
+    """The environment of every node: the project's Fast DDS profile (loopback only unless a lab profile is
+    chosen) and the given (or current) domain."""
     env = dict(os.environ)
-    profile = pathlib.Path(get_package_share_directory("autocal"), "config", "fastdds_localhost.xml")
+    profile = dds_profile()
     env["RMW_IMPLEMENTATION"] = "rmw_fastrtps_cpp"
     env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
     env["FASTDDS_DEFAULT_PROFILES_FILE"] = str(profile)
@@ -65,6 +75,19 @@ def node_executable(package):
     return path
 
 
+def namespaced_params_file(path, namespace, directory):
+    """A copy of a rig parameter file whose sections name the nodes under the rig's namespace.
+
+    rcl matches a section `rotary_table` to the node /rotary_table only, not to /<rig>/rotary_table.
+    """
+    import yaml
+    data = yaml.safe_load(pathlib.Path(path).read_text()) or {}
+    renamed = {(name if name.startswith("/") else f"{namespace}/{name}"): section for name, section in data.items()}
+    target = pathlib.Path(directory) / f"params{namespace.replace('/', '_')}.yaml"
+    target.write_text(yaml.safe_dump(renamed, sort_keys=False))
+    return target
+
+
 def _ros_value(value):
     if isinstance(value, bool):
         return "true" if value else "false"
@@ -80,15 +103,20 @@ class Graph:
     the signal when the starting thread ends.
     """
 
-    def __init__(self, params_file, log_dir, env):
-        self.params_file = pathlib.Path(params_file)
+    def __init__(self, params_file, log_dir, env, namespace="/"):
         self.log_dir = pathlib.Path(log_dir)
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.env = env
+        self.namespace = namespace
+        self.params_file = pathlib.Path(params_file)
+        if namespace != "/":
+            self.params_file = namespaced_params_file(self.params_file, namespace, self.log_dir.parent)
         self.processes = {}
 
     def start(self, package, overrides=None):
         command = [str(node_executable(package)), "--ros-args", "--params-file", str(self.params_file)]
+        if self.namespace != "/":
+            command += ["-r", f"__ns:={self.namespace}"]
         for name, value in (overrides or {}).items():
             command += ["-p", f"{name}:={_ros_value(value)}"]
         log = open(self.log_dir / f"{package}.log", "wb")

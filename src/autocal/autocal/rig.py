@@ -1,6 +1,7 @@
 """The rig's parameter file (ROS 2 format, one section per node) and the run's working files."""
 
 import pathlib
+import re
 
 from ament_index_python.packages import get_package_share_directory
 from autocal_core.yamlfile import InputError, brief, finite_number, key_text, load_yaml, one_line
@@ -17,6 +18,19 @@ class RigConfigError(ValueError):
 
     def __init__(self, message):
         super().__init__(one_line(message))
+
+
+_RIG_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
+
+
+def rig_namespace(name):
+    """The ROS namespace of a rig named `name` (--rig): /<name>; "/" without a name (the default rig)."""
+    if name is None:
+        return "/"
+    if not _RIG_NAME.fullmatch(name):
+        raise RigConfigError(f"--rig {name!r}: a rig name is one ROS name token "
+                             f"(letters, digits and _, starting with a letter)")
+    return f"/{name}"
 
 
 def default_params_file():

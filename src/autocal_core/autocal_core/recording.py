@@ -625,6 +625,14 @@ class RunRecording:
         return self.metadata.get("layout", {}).get("path", "<bag>")
 
 
+def rig_topic(topic):
+    """A recorded topic's name in the rig's own terms: /<rig>/imu/raw_frame (a run with --rig) is /imu/raw_frame."""
+    for name in (RAW_FRAME_TOPIC, STEP_EVENTS_TOPIC):
+        if topic.endswith(name):
+            return name
+    return topic
+
+
 def read_run(path) -> RunRecording:
     """Reads a recording (run directory, bag/ directory or .mcap), decoding only raw frames and step events."""
     from mcap_ros2.decoder import DecoderFactory
@@ -641,8 +649,7 @@ def read_run(path) -> RunRecording:
             continue
         topic = wanted.get(record.channel_id)
         if topic is None:
-            channel = reader.channels[record.channel_id]
-            topic = wanted[record.channel_id] = channel.topic
+            topic = wanted[record.channel_id] = rig_topic(reader.channels[record.channel_id].topic)
         if topic not in (RAW_FRAME_TOPIC, STEP_EVENTS_TOPIC):
             continue
         channel = reader.channels[record.channel_id]

@@ -50,7 +50,7 @@ class Sequencer(Node):
 
         self.step_events = self.create_publisher(StepEvent, STEP_EVENTS, QoSProfile(
             depth=50, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
-        self.diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.diagnostics = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         table = TableClient(self, self.callbacks, lambda: self.runner.notify(), lambda: self._closing)
         # The report is the run's own (its goal and directory): set when a run opens.
         self.runner = run_module.Runner(table, None, self.layout, lambda: self.get_clock().now().nanoseconds)

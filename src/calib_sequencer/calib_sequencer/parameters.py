@@ -95,10 +95,13 @@ def _query(lister, getter, timeout, closing):
 
 
 def _parameter_nodes(node, skip):
-    """(name, namespace) of every node of the graph, but those in skip, that offers parameter services."""
-    # A command-line client may offer none.
+    """(name, namespace) of every node of the rig, but those in skip, that offers parameter services.
+
+    The rig is the asking node's namespace (--rig): another rig's nodes in the same domain are not asked.
+    A command-line client may offer no parameter services.
+    """
     return [(name, namespace) for name, namespace in node.get_node_names_and_namespaces()
-            if name not in skip and not name.startswith("_")
+            if namespace == node.get_namespace() and name not in skip and not name.startswith("_")
             and any(service.endswith("/get_parameters") for service, _ in
                     node.get_service_names_and_types_by_node(name, namespace))]
 

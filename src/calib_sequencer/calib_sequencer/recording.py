@@ -7,9 +7,10 @@ from rclpy.serialization import deserialize_message
 
 from calib_sequencer.recorder import qos_profile
 
-# Topics recorded besides the raw frames and the table state (which the node also reads).
-RECORD_PREFIXES = ("/imu/",)
-RECORD_TOPICS = ("/joint_states", "/diagnostics")
+# Topics recorded besides the raw frames and the table state (which the node also reads), relative to the
+# rig's namespace (--rig): a rig records its own streams, never another rig's.
+RECORD_PREFIXES = ("imu/",)
+RECORD_TOPICS = ("joint_states", "diagnostics")
 
 
 def _message_class(type_name):
@@ -28,6 +29,9 @@ class Recording:
         self.node, self.io, self.lock = node, io, lock
         self.files = None            # the RunDirectory of the run in progress
         self.topics = {}             # absolute topic -> (type name, offered QoS)
+        base = node.get_namespace().rstrip("/")
+        self.prefixes = tuple(f"{base}/{p}" for p in RECORD_PREFIXES)
+        self.names = {f"{base}/{t}" for t in RECORD_TOPICS}
 
     def subscribe(self, topic, type_name, handler=None, reliable=True):
         if topic in self.topics:
@@ -69,7 +73,7 @@ class Recording:
         for topic, types in self.node.get_topic_names_and_types():
             if topic in self.topics or not types:
                 continue
-            if topic.startswith(RECORD_PREFIXES) or topic in RECORD_TOPICS:
+            if topic.startswith(self.prefixes) or topic in self.names:
                 infos = self.node.get_publishers_info_by_topic(topic)
                 reliable = all(i.qos_profile.reliability != ReliabilityPolicy.BEST_EFFORT for i in infos)
                 try:

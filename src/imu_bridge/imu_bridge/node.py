@@ -114,7 +114,7 @@ class ImuBridge(Node):
         self._high_indices = self.layout.triads[self.range_switch.high].indices if self.range_switch else None
         qos = QoSProfile(depth=p["queue_depth"], reliability=ReliabilityPolicy.RELIABLE)
         self._build_streams(p, qos)
-        self.diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.diagnostics = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self._lock = threading.Lock()
         self._last_diag = (time.monotonic(), 0, 0, 0)
         self._last_frame_time = None

@@ -121,7 +121,7 @@ class RotaryTableNode(Node):
         poller = MutuallyExclusiveCallbackGroup()
         self.state_pub = self.create_publisher(TableState, "table/state", 10)
         self.joint_pub = self.create_publisher(JointState, "joint_states", 10)
-        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self._servers = [self._action(kind) for kind in KINDS]
         self.create_service(Trigger, "table/stop", self._on_stop, callback_group=MutuallyExclusiveCallbackGroup())
         self.create_timer(config.poll_period, self._poll, callback_group=poller)

@@ -1,0 +1,54 @@
+"""Two simulated rigs calibrating at once in one ROS domain (--rig): neither sees the other's data."""
+
+import numpy as np
+import yaml
+from mcap.reader import make_reader
+
+from autocal_core import calibration as calibration_file
+from autocal_core.recording import RAW_FRAME_TOPIC, read_run
+from rostest_support import ROOT, Command, run_directory
+
+SHORT = ROOT / "src" / "calib_sequencer" / "procedures" / "short.yaml"
+
+
+def _z_scores(run):
+    calibration = calibration_file.load(run / "calibration.yaml")
+    truth = yaml.safe_load((run / "sim_truth.yaml").read_text())["triads"]
+    return np.concatenate([((np.asarray(t.matrix) - np.asarray(truth[name]["matrix"]))
+                            / np.asarray(t.fit["matrix_sigma"])).ravel() for name, t in calibration.triads.items()])
+
+
+def test_two_rigs_in_one_domain_calibrate_at_once_without_crosstalk(tmp_path):
+    # Both in this test's ROS domain (rostest_support's environment), each under its own namespace.
+    rigs = {name: Command("calibrate", "--sim", "--rig", name, "--procedure", SHORT, "--seed", seed,
+                          "--out", tmp_path / name, "--unit", f"unit_{name}", cwd=tmp_path)
+            for name, seed in (("rig_a", 3), ("rig_b", 4))}
+    try:
+        codes = {name: cmd.wait(900) for name, cmd in rigs.items()}
+    finally:
+        for cmd in rigs.values():
+            cmd.kill()
+    for name, cmd in rigs.items():
+        assert codes[name] == 0, cmd.text
+
+    for name, cmd in rigs.items():
+        run = run_directory(cmd.text)
+        assert run.parent == tmp_path / name
+        with open(run / "bag" / "bag_0.mcap", "rb") as stream:
+            summary = make_reader(stream).get_summary()
+        topics = {channel.topic for channel in summary.channels.values()}
+        # Every stream of the rig, and nothing of the other one.
+        assert f"/{name}{RAW_FRAME_TOPIC}" in topics and f"/{name}/table/state" in topics, topics
+        assert all(topic.startswith(f"/{name}/") for topic in topics), topics
+        # One sensor unit's counter, rising: the other rig's unit counts on its own, started at another
+        # time, so its frames among these would step the counter back.
+        counters = np.asarray(read_run(run).counters, dtype=np.int64)
+        assert counters.size > 1000 and np.all(np.diff(counters) > 0), np.unique(np.diff(counters))
+        # The run's parameters are its own rig's nodes only.
+        with open(run / "bag" / "bag_0.mcap", "rb") as stream:
+            metadata = {m.name: m.metadata for m in make_reader(stream).iter_metadata()}
+        assert metadata["parameters"] and all(node.startswith(f"/{name}/") for node in metadata["parameters"])
+        assert f"/{name}/rotary_table" in metadata["parameters"]
+        # Its calibration is that of its own simulated unit (its seed): the truth rule of the suite.
+        z = _z_scores(run)
+        assert z.size == 72 and np.sum(np.abs(z) > 3) <= 2 and np.all(np.abs(z) <= 4.5), np.round(z, 2)
