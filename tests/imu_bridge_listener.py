@@ -1,10 +1,15 @@
-"""A test node that keeps every message of the imu_bridge topics it is given (shared by its tests)."""
+"""Shared by the imu_bridge tests: a node that keeps every message of the bridge's topics, a frame writer."""
 
 import threading
+import time
+
+import numpy as np
 
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+from imu_bridge.decoder import encode_frame
 
 
 class Listener:
@@ -46,3 +51,44 @@ class Listener:
         """The values (dict) of the bridge's latest link diagnostics, or None."""
         latest = self.diagnostics()
         return latest[0] if latest else None
+
+
+def values_of(layout, counter):
+    """The field values the test unit sends in frame `counter` (exact float32)."""
+    n = len(layout.fields)
+    return np.float32(np.arange(n) * 0.25 + 0.5 + (counter % 97) * 0.01).tolist()
+
+
+class Writer:
+    """Sends consecutive frames into the pty from a thread until stopped; counter carries on afterwards.
+
+    steady: frame n is due at start + n periods, as from a unit's crystal; a writer thread delayed by a
+    loaded machine sends the frames it owes at once (as a serial buffer would deliver them).
+    """
+
+    def __init__(self, pty, layout, rate_hz=200.0, counter=0, steady=False):
+        self.pty, self.layout, self.period = pty, layout, 1.0 / rate_hz
+        self.counter = counter
+        self.steady = steady
+        self._stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self):
+        start, first = time.monotonic(), self.counter
+        while True:
+            wait = self.period
+            if self.steady:
+                wait = max(0.0, start + (self.counter - first + 1) * self.period - time.monotonic())
+            if self._stop.wait(wait):
+                return
+            try:
+                self.pty.write(encode_frame(self.layout, self.counter, values_of(self.layout, self.counter)))
+            except OSError:
+                pass  # unplugged: the unit counts on, the frame is lost
+            self.counter += 1
+
+    def stop(self):
+        self._stop.set()
+        self.thread.join(5)
+        return self.counter

@@ -3,7 +3,6 @@
 import math
 import pathlib
 import struct
-import threading
 
 import numpy as np
 import pytest
@@ -14,41 +13,11 @@ from sensor_msgs.msg import Imu, Temperature
 from imu_bridge.decoder import encode_frame
 from autocal_core.layout import load_layout
 from imu_bridge.testing import PseudoTerminal
-from imu_bridge_listener import Listener
+from imu_bridge_listener import Listener, Writer, values_of
 from rostest_support import ROOT, wait_for
 
 SCC4 = load_layout(ROOT / "src/autocal_core/layouts/scc4.yaml")
 G, RAD = 9.80665, math.pi / 180
-
-
-def values_of(layout, counter):
-    """The field values the test unit sends in frame `counter` (exact float32)."""
-    n = len(layout.fields)
-    return np.float32(np.arange(n) * 0.25 + 0.5 + (counter % 97) * 0.01).tolist()
-
-
-class Writer:
-    """Sends consecutive frames into the pty from a thread until stopped; counter carries on afterwards."""
-
-    def __init__(self, pty, layout, rate_hz=200.0, counter=0):
-        self.pty, self.layout, self.period = pty, layout, 1.0 / rate_hz
-        self.counter = counter
-        self._stop = threading.Event()
-        self.thread = threading.Thread(target=self._run, daemon=True)
-        self.thread.start()
-
-    def _run(self):
-        while not self._stop.wait(self.period):
-            try:
-                self.pty.write(encode_frame(self.layout, self.counter, values_of(self.layout, self.counter)))
-            except OSError:
-                pass  # unplugged: the unit counts on, the frame is lost
-            self.counter += 1
-
-    def stop(self):
-        self._stop.set()
-        self.thread.join(5)
-        return self.counter
 
 
 TOPICS = {"/imu/imu1/data_raw": Imu, "/imu/imu3/data_raw": Imu, "/imu/raw_frame": RawFrame,

@@ -6,6 +6,8 @@ imu_bridge:
     layout_file: ""          # empty: share/autocal_core/layouts/scc4.yaml
     calibration_file: ""     # calib_solver's calibration YAML; empty: raw data only
     frame_id_prefix: ""
+    frame_ids: [""]          # per-IMU frame_id overrides, "imu=frame_id"; empty: the layout's frame_id
+    qos: reliable            # or sensor_data (best effort), as a robot's graph may want
     rate_hz: 0.0             # 0: the layout's rate_hz
     # Covariance diagonals: SCC1300-D02 datasheet noise; the D04 module (sensors gyro3, acc3) is noisier.
     accel_noise_g: 0.003     # g RMS (old name accel_noise: read this release only)

@@ -13,8 +13,10 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rcl_interfaces.msg import SetParametersResult
 from sensor_msgs.msg import Imu, Temperature
+from std_srvs.srv import Trigger
 
 from autocal_core.layout import LayoutError, default_layout_file, load_layout
 from autocal_core.params import Param, declare
@@ -42,6 +44,9 @@ PARAMS = (
     Param("layout_file", "", "layout YAML of the frames; empty: the installed share/autocal_core/layouts/scc4.yaml"),
     Param("calibration_file", "", "calibration YAML of calib_solver; empty: no calibrated imu/<imu>/data"),
     Param("frame_id_prefix", "", "prepended to every frame_id of the layout's IMUs"),
+    Param("frame_ids", [""], "per-IMU frame_id overrides, 'imu=frame_id' (default: the layout's frame_id)"),
+    Param("qos", "reliable", "QoS of the published streams: reliable, or sensor_data (best effort, as "
+          "rclpy's qos_profile_sensor_data)"),
     Param("rate_hz", 0.0, "the unit's frame rate for the time stamps' first guess; 0: the layout's rate_hz",
           (0.0, 100_000.0)),
     Param("accel_noise_g", 0.003, "accelerometer noise, g RMS per sample (covariance diagonal)", (0.0, 10.0),
@@ -66,11 +71,14 @@ PARAMS = (
 )
 
 
-class _ImuStream:
-    """One sensor_msgs/Imu publisher; its message is serialised once and patched per frame."""
+QOS_CHOICES = ("reliable", "sensor_data")
 
-    def __init__(self, node, topic, frame_id, accel_variance, gyro_variance, qos):
-        self.publisher = node.create_publisher(Imu, topic, qos)
+
+class _ImuStream:
+    """One sensor_msgs/Imu publisher with its message, serialised once and patched per frame."""
+
+    def __init__(self, publisher, frame_id, accel_variance, gyro_variance):
+        self.publisher = publisher
         msg = Imu()
         msg.header.frame_id = frame_id
         msg.orientation_covariance[0] = -1.0  # REP-145: no orientation estimate
@@ -109,11 +117,21 @@ class ImuBridge(Node):
         self.decoder = FrameDecoder(self.layout)
         self.clock_model = SampleClock(p["rate_hz"] or self.layout.rate_hz)
         self.calibration_status = "none"
-        self.corrections = self._load_calibration(p["calibration_file"])
+        corrections = self._load_calibration(p["calibration_file"])
         self.range_switch = self._make_range_switch(p)
         self._high_indices = self.layout.triads[self.range_switch.high].indices if self.range_switch else None
-        qos = QoSProfile(depth=p["queue_depth"], reliability=ReliabilityPolicy.RELIABLE)
-        self._build_streams(p, qos)
+        if p["qos"] not in QOS_CHOICES:
+            raise ValueError(f"qos {p['qos']!r}: allowed {', '.join(QOS_CHOICES)}")
+        self.qos = QoSProfile(depth=p["queue_depth"], history=HistoryPolicy.KEEP_LAST,
+                              reliability=ReliabilityPolicy.RELIABLE if p["qos"] == "reliable"
+                              else ReliabilityPolicy.BEST_EFFORT)
+        self.frame_ids = self._frame_ids(p)
+        self._calibrated_publishers = {}
+        self._streams = None  # (IMU streams, corrections), swapped whole on a reload
+        self._build_streams(p, self.qos, corrections)
+        self._reload_lock = threading.Lock()
+        self.create_service(Trigger, "~/reload_calibration", self._on_reload)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         self.diagnostics = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self._lock = threading.Lock()
         self._last_diag = (time.monotonic(), 0, 0, 0)
@@ -148,6 +166,52 @@ class ImuBridge(Node):
         self.calibration_status = f"{path} ({', '.join(corrections)})"
         return corrections
 
+    def _frame_ids(self, p):
+        """frame_id of every IMU: the frame_ids override, else the layout's, with frame_id_prefix before it."""
+        overrides = {}
+        for entry in p["frame_ids"]:
+            if not entry:
+                continue
+            name, sep, frame = entry.partition("=")
+            if not sep or not frame.strip() or name.strip() not in self.layout.imus:
+                raise ValueError(f"frame_ids entry {entry!r}: allowed 'imu=frame_id' with imu one of "
+                                 f"{', '.join(self.layout.imus)}")
+            overrides[name.strip()] = frame.strip()
+        return {name: p["frame_id_prefix"] + overrides.get(name, imu.frame_id) for name, imu in self.layout.imus.items()}
+
+    # --- a new calibration while running --------------------------------------------------------------
+    def _reload(self, path):
+        """Loads the calibration at `path` and swaps it in between two frames; (ok, message).
+
+        The reader thread takes the streams and corrections as one tuple per frame, so every frame is
+        published whole with the old or the new calibration: none is lost or half corrected. A refused
+        file leaves the calibration in force.
+        """
+        with self._reload_lock:
+            if not path:
+                corrections = {}
+            else:
+                try:
+                    corrections = load_corrections(path, self.layout)
+                except (CalibrationError, CalibrationMismatch) as exc:
+                    self.get_logger().error(f"calibration {path} refused, the one in force stays: {exc}")
+                    return False, f"refused: {exc}"
+            self._build_streams(self._params(), self.qos, corrections)
+            self.calibration_status = f"{path} ({', '.join(corrections)})" if path else "none"
+            self.get_logger().info(f"calibration in force: {self.calibration_status}")
+            return True, self.calibration_status
+
+    def _on_reload(self, request, response):
+        response.success, response.message = self._reload(self.get_parameter("calibration_file").value)
+        return response
+
+    def _on_set_parameters(self, parameters):
+        for parameter in parameters:
+            if parameter.name == "calibration_file":
+                ok, message = self._reload(parameter.value)
+                return SetParametersResult(successful=ok, reason="" if ok else message)
+        return SetParametersResult(successful=True)
+
     def _make_range_switch(self, p):
         if not p["range_switch_low"]:
             return None
@@ -178,9 +242,17 @@ class ImuBridge(Node):
         return [by_sensor.get(f.sensor, by_kind.get(f.kind, 0.0)) for f in self.layout.fields]
 
     # --- publishers ---------------------------------------------------------------------------------
-    def _build_streams(self, p, qos):
+    def _calibrated_publisher(self, imu, qos):
+        """imu/<imu>/data's publisher, made at the first calibration that covers the IMU and kept after."""
+        if imu.name not in self._calibrated_publishers:
+            self._calibrated_publishers[imu.name] = self.create_publisher(Imu, f"imu/{imu.name}/data", qos)
+        return self._calibrated_publishers[imu.name]
+
+    def _build_streams(self, p, qos, corrections):
+        """The IMU streams for `corrections`, swapped in as one tuple (the reader reads it once per frame)."""
         layout, noise = self.layout, self._noise(p)
         switch = self.range_switch
+        first = self._streams is None
 
         def variance(triad, scale, extra=None):
             """Covariance diagonal in SI: the fields' noise, plus the calibration's residual when given."""
@@ -188,37 +260,44 @@ class ImuBridge(Node):
             return tuple((noise[i] ** 2 + (extra[a] ** 2 if extra else 0.0)) * scale ** 2
                          for a, i in enumerate(indices))
 
-        self.imu_streams = []
-        for imu in layout.imus.values():
-            frame_id = p["frame_id_prefix"] + imu.frame_id
-            raw = _ImuStream(self, f"imu/{imu.name}/data_raw", frame_id, variance(imu.accel, G),
-                             variance(imu.gyro, RAD) if imu.gyro else None, qos)
+        imu_streams = []
+        for n, imu in enumerate(layout.imus.values()):
+            frame_id = self.frame_ids[imu.name]
+            # The raw stream does not depend on the calibration: made once, kept on a reload.
+            raw = self._streams[0][n][3] if not first else _ImuStream(
+                self.create_publisher(Imu, f"imu/{imu.name}/data_raw", qos), frame_id, variance(imu.accel, G),
+                variance(imu.gyro, RAD) if imu.gyro else None)
             calibrated = None
             triads = [imu.accel] + ([imu.gyro] if imu.gyro else [])
-            if self.corrections:
-                missing = [t for t in triads if t not in self.corrections]
+            if corrections:
+                missing = [t for t in triads if t not in corrections]
                 if missing:
                     self.get_logger().warning(f"calibration has no triad {', '.join(missing)}: "
-                                           f"no imu/{imu.name}/data")
+                                              f"no imu/{imu.name}/data")
                 else:
-                    a_cal, g_cal = self.corrections[imu.accel], self.corrections.get(imu.gyro)
+                    a_cal, g_cal = corrections[imu.accel], corrections.get(imu.gyro)
                     calibrated = _ImuStream(
-                        self, f"imu/{imu.name}/data", frame_id, variance(imu.accel, G, a_cal.rms_residual),
-                        variance(imu.gyro, RAD, g_cal.rms_residual) if g_cal else None, qos)
-            self.imu_streams.append((imu, layout.triads[imu.accel].indices,
-                                     layout.triads[imu.gyro].indices if imu.gyro else None, raw, calibrated))
-        if switch is not None and self.corrections and switch.low in self.corrections \
-                and switch.high not in self.corrections:
+                        self._calibrated_publisher(imu, qos), frame_id, variance(imu.accel, G, a_cal.rms_residual),
+                        variance(imu.gyro, RAD, g_cal.rms_residual) if g_cal else None)
+            imu_streams.append((imu, layout.triads[imu.accel].indices,
+                                layout.triads[imu.gyro].indices if imu.gyro else None, raw, calibrated))
+        if switch is not None and corrections and switch.low in corrections and switch.high not in corrections:
             self.get_logger().warning(f"calibration has no triad {switch.high}: calibrated data of {switch.low} "
-                                   "stays on the low range")
+                                      "stays on the low range")
+        self._streams = (imu_streams, corrections)
+        if first:
+            self._build_side_streams(p, qos)
 
+    def _build_side_streams(self, p, qos):
+        """Temperatures and raw frames: made once, no calibration in them."""
+        layout = self.layout
         self.temperature_streams = []
         if p["publish_temperature"]:
             frames = {}
             for imu in layout.imus.values():
                 for triad in (imu.accel, imu.gyro):
                     for name in layout.triads[triad].fields if triad else ():
-                        frames.setdefault(layout.field(name).sensor, p["frame_id_prefix"] + imu.frame_id)
+                        frames.setdefault(layout.field(name).sensor, self.frame_ids[imu.name])
             fallback = next(iter(frames.values()), p["frame_id_prefix"] + "imu_link")
             for index, token in layout.temperature_names().items():
                 msg = Temperature()
@@ -288,8 +367,8 @@ class ImuBridge(Node):
         switch = self.range_switch
         axes = switch.update(values) if switch is not None else ()
         hi = self._high_indices
-        cal = self.corrections
-        for imu, a_idx, g_idx, raw, calibrated in self.imu_streams:
+        imu_streams, cal = self._streams  # one read: the whole frame with one calibration
+        for imu, a_idx, g_idx, raw, calibrated in imu_streams:
             accel = (values[a_idx[0]], values[a_idx[1]], values[a_idx[2]])
             gyro = None
             if g_idx is not None:
