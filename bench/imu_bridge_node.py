@@ -43,8 +43,8 @@ class Subscriber:
     """Raw frames deserialised (counter, arrival time) and diagnostics; with everything, also the other
     topics, counted (without deserialising, as a recorder takes them)."""
 
-    def __init__(self, context, layout, everything, raw_frames=True):
-        self.node = rclpy.create_node("imu_bridge_bench", context=context)
+    def __init__(self, context, layout, everything, raw_frames=True, namespace="/"):
+        self.node = rclpy.create_node("imu_bridge_bench", context=context, namespace=namespace)
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         self.arrivals = {}  # counter -> wall time the raw frame arrived here
         self.read_at = {}  # counter -> wall time the bridge read the frame's last byte (receive_stamp)
@@ -53,7 +53,7 @@ class Subscriber:
         self.diagnostics = None
         if raw_frames:
             self.node.create_subscription(RawFrame, "imu/raw_frame", self._raw, qos)
-            self.node.create_subscription(DiagnosticArray, "/diagnostics", self._diag, 10)
+            self.node.create_subscription(DiagnosticArray, "diagnostics", self._diag, 10)
         topics = [(Imu, f"imu/{name}/data_raw") for name in layout.imus]
         topics += [(Temperature, f"imu/temperature/{token}") for token in layout.temperature_names().values()]
         topics = topics if everything else []
@@ -83,12 +83,12 @@ class Subscriber:
         self.node.destroy_node()
 
 
-def sink(seconds):
+def sink(seconds, namespace):
     """A second process taking every Imu and Temperature message, so that the node has all its readers."""
     context = rclpy.Context()
     rclpy.init(context=context)
     layout = load_layout(ROOT / "src/autocal_core/layouts/scc4.yaml")
-    subscriber = Subscriber(context, layout, everything=True, raw_frames=False)
+    subscriber = Subscriber(context, layout, everything=True, raw_frames=False, namespace=namespace)
     time.sleep(seconds)  # a benchmark's fixed duration (ended early by the bench), not a synchronisation
     subscriber.close()
     rclpy.try_shutdown(context=context)
@@ -100,10 +100,13 @@ def main():
     parser.add_argument("--seconds", type=float, default=60.0)
     parser.add_argument("--only-raw-frame", action="store_true",
                         help="subscribe to imu/raw_frame only (default: every topic, as a recorder would)")
+    parser.add_argument("--robot", action="store_true",
+                        help="the bridge as in a robot's graph: namespace /robot, every reader under it")
     parser.add_argument("--sink", type=float, default=0.0, help=argparse.SUPPRESS)
     args = parser.parse_args()
+    namespace = "/robot" if args.robot else "/"
     if args.sink:
-        return sink(args.sink)
+        return sink(args.sink, namespace)
     layout = load_layout(ROOT / "src/autocal_core/layouts/scc4.yaml")
     total = int(args.rate * args.seconds)
     warmup = int(args.rate * 30)
@@ -117,13 +120,14 @@ def main():
     with tempfile.TemporaryDirectory() as tmp, PseudoTerminal(pathlib.Path(tmp) / "imu") as pty:
         bridge = NodeProcess("imu_bridge", ["--ros-args", "--params-file",
                                             str(ROOT / "install/imu_bridge/share/imu_bridge/config/imu_bridge.yaml"),
-                                            "-p", f"port:={pty.path}", "-p", f"rate_hz:={args.rate}"],
+                                            "-p", f"port:={pty.path}", "-p", f"rate_hz:={args.rate}",
+                                            *(["-r", f"__ns:={namespace}"] if args.robot else [])],
                              env=ros_environment(), log_dir=tmp)
-        subscriber = Subscriber(context, layout, everything=False)
+        subscriber = Subscriber(context, layout, everything=False, namespace=namespace)
         others = None
         if not args.only_raw_frame:
-            others = subprocess.Popen([sys.executable, __file__, "--sink", str(args.seconds + 40)],
-                                      env=ros_environment())
+            others = subprocess.Popen([sys.executable, __file__, "--sink", str(args.seconds + 40),
+                                       *(["--robot"] if args.robot else [])], env=ros_environment())
         written = np.zeros(warmup + total)
         try:
             # Warm-up: until frames flow end to end (discovery, port open), not measured.
@@ -173,7 +177,8 @@ def main():
     read_delay = np.array([subscriber.read_at[c] - written[c] for c in measured]) * 1e3
     periods = [p for p in subscriber.periods[periods_before + 1:] if "latency_ms_p99" in p]
     send_span = written[first + total - 1] - written[first]
-    print(f"imu_bridge node, SCC4 frames over a pty at {args.rate:.0f} frames/s for {args.seconds:.0f} s "
+    print(f"imu_bridge node{' in namespace /robot' if args.robot else ''}, load average "
+          f"{os.getloadavg()[0]:.2f}, SCC4 frames over a pty at {args.rate:.0f} frames/s for {args.seconds:.0f} s "
           f"({total} frames; achieved write rate {(total - 1) / send_span:.1f} frames/s)")
     print(f"  raw frames received: {len(measured)} of {total}")
     print(f"  bridge counts during the run: lost {int(diag['lost_frames']) - int(base['lost_frames'])}, "
