@@ -17,6 +17,7 @@
   <exec_depend>calib_solver</exec_depend>
   <exec_depend>rig_sim</exec_depend>
   <exec_depend>std_srvs</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 
