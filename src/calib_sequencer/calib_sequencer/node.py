@@ -119,6 +119,8 @@ class Sequencer(Node):
                 status.level = DiagnosticStatus.WARN
                 status.message += f"; the sensor counter restarted {run.counter_restarts} time(s)"
                 status.values.append(KeyValue(key="counter_restarts", value=str(run.counter_restarts)))
+            if run.rejected_frames:
+                status.values.append(KeyValue(key="rejected_frames", value=str(run.rejected_frames)))
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
         self.diagnostics.publish(array)

@@ -146,6 +146,7 @@ class Run:
         self.initial_error = 0
         self.last_counter = None     # of the run's previous frame
         self.counter_restarts = 0    # the sensor counter started again during the run
+        self.rejected_frames = 0     # damaged frames left out of the averages (summed over triads)
         self.window_restarted = False
 
     def elapsed(self):
@@ -428,16 +429,27 @@ class Runner:
                                              references={t.name: reference for t in triads}, pose=pose,
                                              speed=(0.0, 0.0))
             spec = self._with_epoch(window, spec)
-            run.observations.extend(window_module.evaluate(spec, window.frames, self.layout))
+            run.observations.extend(self._evaluate(run, spec, window))
         else:
             earth = plan_module.earth_rate_at_rest(*pose, run.procedure.latitude, run.procedure.heading)
             spec = window_module.window_spec(step.index, kind, window, self.layout.rate_hz, triads,
                                              references={t.name: earth for t in triads}, pose=pose)
             spec = self._with_epoch(window, spec)
-            offsets = window_module.evaluate(spec, window.frames, self.layout)
+            offsets = self._evaluate(run, spec, window)
             run.offsets.update(offsets)
             spec["offsets"] = {name: [float(v) for v in value] for name, value in offsets.items()}
         return window_module.dump_spec(spec)
+
+    def _evaluate(self, run, spec, window):
+        """The window's observations (offsets); damaged frames it left out go into the spec, the log and the count."""
+        rejected = {}
+        results = window_module.evaluate(spec, window.frames, self.layout, rejected)
+        if rejected:
+            spec["rejected_frames"] = rejected
+            run.rejected_frames += sum(rejected.values())
+            self.report.warning(f"step {spec['step']}: damaged frames left out of the averages: "
+                                + ", ".join(f"{name} {n}" for name, n in rejected.items()))
+        return results
 
     @staticmethod
     def _with_epoch(window, spec):
@@ -493,7 +505,7 @@ class Runner:
                                          offsets=run.offsets, pose=pose, speed=(step.speed_ia, step.speed_oa),
                                          force=force)
         spec = self._with_epoch(window, spec)
-        run.observations.extend(window_module.evaluate(spec, window.frames, self.layout))
+        run.observations.extend(self._evaluate(run, spec, window))
         self._wait(run, lambda: goal.result() is not None, settings.command_margin, "the table to stop the rotation")
         run.table_goal = None
         result = goal.result()

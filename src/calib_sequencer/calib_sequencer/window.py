@@ -8,6 +8,15 @@ from calib_solver import observations as obs_module
 KIND_OF_COMMAND = {"STATIC": "accel", "ROTATE": "gyro", "REMOVE_OFFSET": "offset"}
 TRIAD_KIND = {"accel": "accel", "gyro": "gyro", "offset": "gyro"}
 
+# A damaged frame: a value of the window no honest frame could hold (a byte flipped inside a finite float32
+# on a link without checksum). It lies beyond REJECT_SIGMAS robust sigmas (1.4826 x the median absolute
+# deviation) from the window's median AND beyond the floor of its field's kind (docs/estimation.md, "Damaged
+# frames"): Gaussian noise reaches 10 sigma once in 1e23 frames, and the floor keeps a quiet field (a constant
+# temperature, MAD 0) from rejecting an honest change of a few LSB.
+REJECT_SIGMAS = 10.0
+REJECT_FLOOR = {"accel": 0.005, "gyro": 0.05, "temp": 1.0}   # g, deg/s, degC (the layout's units)
+REJECT_MIN_FRAMES = 8        # fewer frames give no median to judge by: all are kept
+
 
 class FieldOrder:
     """Puts a raw frame's values (named by its field_names, the logged fields only) into layout order.
@@ -122,11 +131,23 @@ def dump_spec(spec):
     return yaml.safe_dump(spec, sort_keys=False)
 
 
-def evaluate(spec, frames, layout):
+def damaged(columns, floors):
+    """Which rows (frames) of an N x k window hold a value beyond REJECT_SIGMAS robust sigmas and the floor."""
+    columns = np.asarray(columns, dtype=float)
+    if columns.shape[0] < REJECT_MIN_FRAMES:
+        return np.zeros(columns.shape[0], dtype=bool)
+    deviation = np.abs(columns - np.median(columns, axis=0))
+    limit = np.maximum(REJECT_SIGMAS * 1.4826 * np.median(deviation, axis=0), np.asarray(floors, dtype=float))
+    return np.any(deviation > limit, axis=1)
+
+
+def evaluate(spec, frames, layout, rejected=None):
     """Averages the frames (counter, values) of a window spec: accel/gyro -> Observations, offset -> offsets.
 
     Frames outside [first_counter, last_counter] are ignored; the rest are taken in counter order, so the
-    online run and an offline replay of the bag give the same numbers from the same frames.
+    online run and an offline replay of the bag give the same numbers from the same frames. A damaged frame
+    (see `damaged`: in the triad's fields or its temperatures) is left out of that triad's average; a dict
+    given as `rejected` gets {triad: frames left out} for each triad that lost any.
     """
     first, last = spec["first_counter"], spec["last_counter"]
     chosen = sorted(((c, v) for c, v in frames if first <= c <= last), key=lambda cv: cv[0])
@@ -142,6 +163,14 @@ def evaluate(spec, frames, layout):
         if missing:
             raise obs_module.ObservationError(f"step {spec['step']}: triad {name}: field {missing[0]} is not in the "
                                               f"raw frames (log: false in the layout?)")
+        temps = [k for k in temperature_indices(layout, triad) if np.all(np.isfinite(data[:, k]))]
+        floors = [REJECT_FLOOR[TRIAD_KIND[kind]]] * 3 + [REJECT_FLOOR["temp"]] * len(temps)
+        bad = damaged(np.hstack([samples, data[:, temps]]), floors)
+        keep = ~bad
+        if bad.any():
+            samples = samples[keep]
+            if rejected is not None:
+                rejected[name] = int(bad.sum())
         offset = entry.get("offset_removed")
         if offset is not None:
             samples = samples - np.asarray(offset)
@@ -149,8 +178,7 @@ def evaluate(spec, frames, layout):
             reference = np.asarray(entry.get("reference", [0.0, 0.0, 0.0]))
             results[name] = samples.mean(axis=0) - reference
             continue
-        temps = [k for k in temperature_indices(layout, triad) if np.all(np.isfinite(data[:, k]))]
-        temperature = float(data[:, temps].mean()) if temps else None
+        temperature = float(data[keep][:, temps].mean()) if temps else None
         results.append(obs_module.observation_from_window(
             spec["step"], kind, name, entry["reference"], samples, spec["rate_hz"], temperature=temperature,
             pose=tuple(spec["pose"]) if "pose" in spec else None,
