@@ -213,7 +213,7 @@ def _design(name, observations, options):
     if options.weighted:
         sems = [o.sem for o in rates]
         if all(s is not None and np.all(s > 0) for s in sems):
-            sem = np.array(sems)
+            sem = pooled_sem(rates, np.array(sems, dtype=float))
         else:
             bad = [o.step for o, s in zip(rates, sems) if s is None or not np.all(s > 0)]
             flags.append("unweighted:no observation has a sem" if len(bad) == len(rates) else
@@ -234,6 +234,25 @@ def _design(name, observations, options):
         extra_names.extend(["force_x", "force_y", "force_z"])
     extra = np.array(extra).T if extra else np.zeros((len(rates), 0))
     return _Design(true, raw, sem, extra, extra_names, t0, flags)
+
+
+def pooled_sem(observations, sem):
+    """The sems (N x 3) with those of alike windows pooled: same length, and at rest or at the same rate.
+
+    A window's sem is an estimate of its own, from about N/tau effective frames (10 in a 1 s window), and a
+    fit with few residual degrees of freedom cannot check it: its parameters' errors then follow a t
+    distribution of about 10 degrees of freedom, not the normal one their sigmas promise (4.5 sigma 15 times
+    as often). Alike windows measure one noise level of the sensor: the root mean square of their sems
+    (docs/estimation.md, "Weighting and uncertainties"). Sems that are equal already stay as they are.
+    """
+    groups = {}
+    for k, o in enumerate(observations):
+        rate = 0.0 if o.speed is None else round(math.hypot(*o.speed), 6)
+        groups.setdefault((o.samples, rate), []).append(k)
+    out = sem.copy()
+    for members in groups.values():
+        out[members] = np.sqrt(np.mean(sem[members] ** 2, axis=0))
+    return out
 
 
 def _rank(matrix):

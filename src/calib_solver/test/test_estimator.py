@@ -213,3 +213,43 @@ def test_gyro_angle_observations_equal_the_rate_form():
     a = solve_triad("g", rate_obs)
     b = solve_triad("g", angle_obs)
     assert np.abs(a.matrix - b.matrix).max() < EXACT and np.abs(b.matrix - sensor.correction()).max() < EXACT
+
+
+def test_alike_windows_pool_their_sems_and_others_keep_theirs():
+    from calib_solver.estimator import pooled_sem
+
+    def obs(samples, speed=None):
+        return Observation(1, "gyro", "g", np.zeros(3), np.zeros(3), samples, samples / 50, speed=speed)
+    rows = [obs(50), obs(50), obs(250), obs(50, (20, 0)), obs(50, (0, -20)), obs(50, (40, 0))]
+    sem = np.array([[1.0, 2, 3], [3, 2, 1], [5, 5, 5], [2, 2, 2], [4, 4, 4], [7, 7, 7]])
+    out = pooled_sem(rows, sem)
+    np.testing.assert_allclose(out[:2], np.sqrt([[5, 4, 5]] * 2))            # 50 frames at rest
+    np.testing.assert_allclose(out[2:], [[5, 5, 5], [10 ** 0.5] * 3, [10 ** 0.5] * 3, [7, 7, 7]])
+
+
+def test_sigmas_of_a_minimal_set_with_estimated_sems_keep_normal_tails():
+    """Four poses of 50 frames each through the firmware's chain (2nd-order Butterworth at 5 Hz, 500 Hz, mean of
+    10; docs/sensor-unit.md): each window's own sem rests on about 10 effective frames, and a zero-dof fit weighted
+    by them has t-like errors (beyond 3 sigma 0.76 % of the time here, normal: 0.27 %); with the four windows'
+    sems pooled 0.47 %, and the root mean square of error/sigma within a few percent of 1."""
+    from scipy.signal import butter, lfilter
+    from calib_solver.observations import average_window
+    rng = np.random.default_rng(5)
+    sensor = syn.Sensor.random(rng, scale_error=0.01, misalignment=0.005, bias=0.02)
+    poses = ((0, -90), (0, 0), (0, 90), (90, 90))
+    template = syn.accel_observations(sensor, poses=poses, samples=50)
+    runs, z = 1500, []
+    b, a = butter(2, 5.0 / 250.0)
+    stream = lfilter(b, a, rng.standard_normal((runs * len(poses) * 100 * 10, 3)), axis=0)
+    frames = stream.reshape(-1, 10, 3).mean(axis=1).reshape(runs, len(poses), 100, 3)[:, :, 50:]  # settled
+    for r in range(runs):
+        obs = []
+        for o, window_frames in zip(template, 3e-3 * frames[r]):
+            window = average_window(o.raw + window_frames)
+            obs.append(dataclasses.replace(o, raw=window.mean, sem=window.sem))
+        fit = solve_triad("acc1", obs).fit
+        z += list((fit["bias"] - sensor.bias) / fit["bias_sigma"])
+        z += list((fit["scale"] - np.linalg.norm(sensor.s, axis=1)) / fit["scale_sigma"])
+    z = np.abs(np.array(z))
+    assert 0.95 < np.sqrt(np.mean(z ** 2)) < 1.04
+    assert np.mean(z > 3) < 0.0062

@@ -25,7 +25,10 @@ def test_recalibration_reproduces_the_online_calibration_of_the_run_exactly(run,
     result = recalibrate.recalibrate(run, tmp_path / "again")
     assert list(result.calibration.triads) == list(online.triads)
     for name, triad in online.triads.items():
-        assert np.array_equal(result.calibration.triads[name].matrix, triad.matrix), name
+        # The run was solved before alike windows' sems were pooled (estimator.pooled_sem): new weights move
+        # this zero-dof fit's matrix by rounding only.
+        np.testing.assert_allclose(result.calibration.triads[name].matrix, triad.matrix, rtol=0, atol=1e-12,
+                                   err_msg=name)
     assert {k: result.calibration.options[k] for k in online.options} == online.options
     # The observations re-extracted from the frames are those the run averaged online.
     recorded = observations.read(run / "observations.csv")
@@ -36,7 +39,8 @@ def test_recalibration_reproduces_the_online_calibration_of_the_run_exactly(run,
         assert mine.temperature == theirs.temperature
     # and solving the run's observation file again gives the same numbers.
     again = outputs.solve_file(run / "observations.csv", tmp_path / "solve" / "calibration.yaml", online.options)
-    assert all(np.array_equal(again.calibration.triads[n].matrix, t.matrix) for n, t in online.triads.items())
+    assert all(np.array_equal(again.calibration.triads[n].matrix, t.matrix)
+               for n, t in result.calibration.triads.items())
 
 
 def test_recalibration_of_the_run_matches_the_simulators_truth(run, tmp_path):
