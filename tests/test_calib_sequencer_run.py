@@ -17,7 +17,6 @@ from test_calib_sequencer_support import RunClient, trigger
 PROCEDURES = pathlib.Path(get_package_share_directory("calib_sequencer"), "procedures")
 LAYOUT = pathlib.Path(get_package_share_directory("autocal_core"), "layouts", "scc4.yaml")
 # The simulator's Earth: the short procedure names it, so its automatic references are exact.
-EARTH = "latitude: 49.2\nheading: 0.0\n"
 
 
 class Rig:
@@ -75,7 +74,7 @@ def rig_factory(tmp_path, node_processes, ros_context):
 
 
 def short_procedure(**changes):
-    text = (PROCEDURES / "short.yaml").read_text() + EARTH
+    text = (PROCEDURES / "short.yaml").read_text()
     for old, new in changes.items():
         text = text.replace(old, new)
     return text

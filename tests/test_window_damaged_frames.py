@@ -27,6 +27,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 LAYOUT = load_layout(ROOT / "src" / "autocal_core" / "layouts" / "scc4.yaml")
 MODEL_FILE = ROOT / "src" / "rig_sim" / "config" / "error_model_scc4.yaml"
 SHORT = ROOT / "src" / "calib_sequencer" / "procedures" / "short.yaml"
+LATITUDE = 49.2             # the simulated unit's (SensorUnit's default) and the procedures': Earth rate in references
 RATE = 30.0                 # deg/s: a whole turn in 12 s
 STATIC_FRAMES = 100         # 2 s at 50 Hz
 SETTLE_FRAMES = 50          # after each change of pose or rate: the firmware filter's transient
@@ -118,7 +119,7 @@ def observations(windows, frames):
             force = None
         else:
             duration = len(counters) / LAYOUT.rate_hz
-            reference = plan_module.rotation_reference(*pose, *speed, duration)
+            reference = plan_module.rotation_reference(*pose, *speed, duration, LATITUDE)
             force = plan_module.mean_specific_force(*pose, *speed, duration)
         spec = window_module.window_spec(step, kind, window, LAYOUT.rate_hz, triads,
                                          references={t.name: reference for t in triads}, pose=pose, speed=speed,
@@ -156,9 +157,9 @@ def plain_mean(monkeypatch):
     monkeypatch.setattr(window_module, "damaged", lambda columns, floors: np.zeros(len(columns), dtype=bool))
 
 
-# Seeds whose clean run keeps the rule with a margin (largest below 3 sigma): the short procedure's own clean
-# runs miss it now and then (its x and y turns are unpaired, and a 1 s window's sem is an estimate of its own;
-# README, "Reliability"), and the first check below is against the clean calibration anyway.
+# Seeds whose clean run keeps the rule with a margin (largest below 3 sigma): clean short runs miss it now
+# and then (about 3 in 100: a 1 s window's sem is an estimate of its own, docs/estimation.md), and the first
+# check below is against the clean calibration anyway.
 @pytest.mark.parametrize("seed", [22, 31, 34])
 def test_bytes_flipped_inside_finite_values_are_left_out_and_the_calibration_keeps_the_truth_rule(seed, monkeypatch):
     model, unit, windows = simulated_windows(short_plan(), seed)

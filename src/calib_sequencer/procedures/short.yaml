@@ -3,6 +3,11 @@
 # rates), 1 s averaging, well under a minute on the simulated rig.
 name: short
 time_limit: 90
+# Where the table stands (the simulated rig's default, Brno, x axis north): its x and y turns are
+# not paired, so Earth rate (up to 0.003 deg/s, about one sem of a 1 s window) must be in the
+# rotations' references. Put your own here.
+latitude: 49.2
+heading: 0
 steps:
   - {command: HOME}
   - {command: STATIC, pos_ia: 0, pos_oa: -90, time: 1, note: "-y up"}

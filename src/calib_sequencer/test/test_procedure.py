@@ -198,8 +198,8 @@ def test_short_procedure_determines_every_triad_quickly():
 
 
 def test_earth_rate_enters_automatic_references_when_latitude_is_given():
-    text = (PROCEDURES / "short.yaml").read_text() + "latitude: 49.2\nheading: 0\n"
-    plan = plan_module.validate(parse(text), LIMITS)
+    procedure, plan = shipped("short")       # it gives the latitude: its x and y turns are not paired
+    assert procedure.latitude == 49.2
     first_rotation = next(p for p in plan.steps if p.kind == "gyro")  # inner +20 with IA up
     assert first_rotation.reference[2] == pytest.approx(20 + 15.041 / 3600 * np.sin(np.radians(49.2)), abs=1e-9)
     assert plan_module.earth_rate_at_rest(0, 0, 49.2)[2] == pytest.approx(0.003159, abs=1e-5)
