@@ -10,6 +10,28 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 DDS_PROFILE = ROOT / "src" / "autocal" / "config" / "fastdds_localhost.xml"
 
 
+_HELD_DOMAINS = []
+
+
+def free_domain():
+    """A ROS domain no other autocal shell or run holds (tools/env.sh's lock files), held by this process."""
+    import fcntl
+    import random
+
+    directory = pathlib.Path("/tmp/autocal-domains")
+    directory.mkdir(exist_ok=True)
+    for domain in random.sample(range(1, 201), 200):
+        handle = open(directory / f"{domain}.lock", "a")
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.close()
+            continue
+        _HELD_DOMAINS.append(handle)
+        return domain
+    raise RuntimeError("no free ROS domain among 1..200")
+
+
 def ros_environment(domain_id=None):
     """The environment every node of a test runs in: loopback-only DDS, this run's domain."""
     env = dict(os.environ)

@@ -7,7 +7,7 @@ import threading
 
 import pytest
 
-from rostest_support import executable, ros_environment, wait_for
+from rostest_support import executable, free_domain, ros_environment, wait_for
 
 
 def autocal(*args, timeout=120):
@@ -77,7 +77,7 @@ def test_live_prints_the_fields_marked_show(graph):
 
 def test_manual_controls_without_a_graph_say_what_is_missing():
     env = ros_environment()
-    env["ROS_DOMAIN_ID"] = str((int(env["ROS_DOMAIN_ID"]) + 50) % 200 + 1)   # a domain nobody uses
+    env["ROS_DOMAIN_ID"] = str(free_domain())   # a domain nobody uses
     done = subprocess.run([str(executable("autocal")), "table", "state"], env=env, capture_output=True, text=True,
                           timeout=60, stdin=subprocess.DEVNULL)
     assert done.returncode == 2 and "rotary_table" in done.stderr and "Traceback" not in done.stderr

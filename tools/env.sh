@@ -16,8 +16,22 @@ export FASTDDS_DEFAULT_PROFILES_FILE="$FASTRTPS_DEFAULT_PROFILES_FILE"
 # Not ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: with it rmw_fastrtps opens sockets on every
 # interface despite the profile (seen with Jazzy's wheels); the profile alone keeps them on loopback.
 unset ROS_AUTOMATIC_DISCOVERY_RANGE ROS_STATIC_PEERS
-# A domain of this shell's own (1..100), unless the caller chose one.
-export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( ($$ % 100) + 1 ))}"
+# A domain of this shell's own, unless the caller chose one: the first free one of 1..200 in a random
+# order, held by a lock file for as long as this shell (or a process that inherited the lock) lives.
+# ($$ % 100) gave two shells of one machine the same domain now and then, and a test's goals then
+# reached the table node of another run's graph.
+if [ -z "${ROS_DOMAIN_ID:-}" ]; then
+    mkdir -p /tmp/autocal-domains
+    for _autocal_d in $(shuf -i 1-200); do
+        exec {_autocal_fd}>>"/tmp/autocal-domains/$_autocal_d.lock"
+        if flock -n "$_autocal_fd"; then
+            export ROS_DOMAIN_ID=$_autocal_d
+            break
+        fi
+        exec {_autocal_fd}>&-
+    done
+    unset _autocal_d _autocal_fd
+fi
 export AUTOCAL_ROOT="$_autocal_root"
 # The autocal command itself (ros2 run would find it in the same place).
 export PATH="$_autocal_root/install/autocal/lib/autocal:$PATH"
