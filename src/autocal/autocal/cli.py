@@ -5,7 +5,7 @@ import os
 import signal
 import sys
 
-from autocal import commands
+from autocal import commands, store_commands, verify
 
 # The solver's methods (calib_solver.estimator.METHODS), named here so --help needs no numpy.
 METHOD_CHOICES = ("sensor_model", "correction")
@@ -29,6 +29,10 @@ def _parser():
     cal.add_argument("--out", metavar="DIR", help="root of the run directories (default: ./runs)")
     cal.add_argument("--unit", metavar="NAME", help="name of the unit under calibration (default: sim or unit)")
     cal.add_argument("--seed", type=int, help="simulated rig: seed of the error model and the noise")
+    store_commands.add_store_option(cal)
+
+    verify.add_parser(sub)
+    store_commands.add_parsers(sub)
 
     up = sub.add_parser("up", help="start the rig's node graph and keep it running (for table/live)")
     where = up.add_mutually_exclusive_group()

@@ -21,8 +21,11 @@ class UserError(RuntimeError):
 
 
 def run(args):
+    from autocal import store_commands, verify
     handler = {"calibrate": calibrate, "up": up, "solve": solve, "recalibrate": recalibrate, "recover": recover,
-               "validate": validate, "table": table, "live": live}[args.command]
+               "validate": validate, "table": table, "live": live, "verify": verify.verify,
+               "store": store_commands.store_import, "units": store_commands.units,
+               "history": store_commands.history, "export": store_commands.export}[args.command]
     return handler(args)
 
 
@@ -193,6 +196,12 @@ def calibrate(args):
         _check_error_model(params, layout)
     out = pathlib.Path(args.out or params.get("calib_sequencer", {}).get("output_root") or "runs").resolve()
     unit = args.unit or ("sim" if args.sim else "unit")
+    result, code = run_procedure(args, procedure, plan, params_file, params, layout, out, unit, _report_run)
+    return _finish_run(args, result, layout, code)
+
+
+def run_procedure(args, procedure, plan, params_file, params, layout, out, unit, report):
+    """Runs a procedure on the rig (simulated or real) through the node graph; returns (result, report's code)."""
     work = pathlib.Path(tempfile.mkdtemp(prefix="autocal-"))
     rig_ = _Rig(args, params_file, params, layout, work)
     print(f"autocal: {plan.procedure.name}: {len(plan.steps)} steps, planned {plan.total_time:.0f} s on the "
@@ -217,7 +226,7 @@ def calibrate(args):
         finally:
             progress.finish()
         handle = None
-        return _report_run(result, rig_)
+        code = report(result, rig_)
     except KeyboardInterrupt:
         if client is not None:
             _interrupt(client, handle)
@@ -227,6 +236,20 @@ def calibrate(args):
             client.close()
         rig_.stop()
         _keep_with_run(result, rig_, work)
+    return result, code
+
+
+def _finish_run(args, result, layout, code):
+    """A finished run goes into the calibration store, and its certificate into the run directory."""
+    from autocal import store_commands
+    if not (result.run_directory and pathlib.Path(result.run_directory).is_dir()):
+        return code
+    stored = store_commands.record_run(args, result.run_directory, layout,
+                                       message="" if result.success else result.message)
+    if code == 0:
+        from autocal import verify
+        verify.write_certificate(args, result.run_directory)
+    return code or stored
 
 
 def _interrupt(client, handle):

@@ -5,7 +5,8 @@ import pathlib
 from ament_index_python.packages import get_package_share_directory
 from autocal_core.yamlfile import InputError, brief, finite_number, key_text, load_yaml, one_line
 
-SECTIONS = ("rig_sim", "imu_bridge", "rotary_table", "calib_sequencer", "calib_solver")
+# `uncertainty` is no node: the rig's error figures for the certificate's budget (ROS ignores the section).
+SECTIONS = ("rig_sim", "imu_bridge", "rotary_table", "calib_sequencer", "calib_solver", "uncertainty")
 # Parameters autocal itself reads before any node starts: file names and directories.
 PATHS = {"rig_sim": ("layout_file", "error_model_file"), "imu_bridge": ("layout_file", "calibration_file"),
          "calib_sequencer": ("layout_file", "output_root")}

@@ -64,3 +64,14 @@ calib_sequencer:
       outer_min_deg: -180.0
       outer_max_deg: 180.0
       cable_wrap_deg: 360.0
+uncertainty:
+  ros__parameters:
+    # The rig's error figures (bounds) the calibration certificate adds to the fit's sigma
+    # (autocal_store.uncertainty). URS150BPP stage data, docs/system.md "The rig".
+    table_angle_accuracy_deg: 0.03     # absolute accuracy of a stage
+    table_wobble_deg: 0.0029           # wobble of a stage
+    table_rate_error_relative: 1.0e-4  # velocity stability is not specified by the stage data: assumed
+    gravity_relative: 1.0e-4           # local gravity against the 1 g reference (no gravimeter survey)
+    fixture_alignment_deg: 0.05        # the unit in its fixture
+    heading_deg: 1.0                   # the table's heading, for the Earth rate
+    latitude_deg: 49.2                 # where the table stands

@@ -20,9 +20,12 @@ STEP_FIELDS = {
     # A rotation may name the pose it starts from; otherwise it turns where the table is.
     "ROTATE": (("time",), ("speed_ia", "speed_oa", "pos_ia", "pos_oa", "reference")),
 }
-PROCEDURE_FIELDS = {"name", "time_limit", "latitude", "heading", "steps", "description"}
+PROCEDURE_FIELDS = {"name", "time_limit", "latitude", "heading", "steps", "description", "acceptance"}
+# A verification procedure's acceptance limits by kind: the largest residual of calibrated data allowed.
+ACCEPTANCE_FIELDS = {"accel_mg": "mg", "gyro_deg_s": "deg/s"}
 UNITS = {"pos_ia": "deg", "pos_oa": "deg", "speed_ia": "deg/s", "speed_oa": "deg/s", "time": "s",
-         "time_limit": "s", "latitude": "deg", "heading": "deg"}
+         "time_limit": "s", "latitude": "deg", "heading": "deg",
+         "acceptance.accel_mg": "mg", "acceptance.gyro_deg_s": "deg/s"}
 
 
 # The table limits a procedure is validated against, named as rotary_table's parameters name them.
@@ -92,6 +95,7 @@ class Procedure:
     description: str = ""
     text: str = ""
     source: str = "<procedure>"
+    acceptance: dict | None = None   # {accel_mg, gyro_deg_s}: limits of a verification procedure
 
     @property
     def sha256(self):
@@ -233,6 +237,22 @@ def from_mapping(data, source="<procedure>", limits=Limits(), text=None):
         check.add(None, "description", description, "a string", "not a string")
         description = ""
 
+    acceptance = None
+    if data.get("acceptance") is not None:
+        acceptance = {}
+        if not isinstance(data["acceptance"], dict) or not data["acceptance"]:
+            check.add(None, "acceptance", data["acceptance"], f"a mapping of {', '.join(ACCEPTANCE_FIELDS)}",
+                      "not a mapping of limits")
+        else:
+            for key, value in data["acceptance"].items():
+                if key not in ACCEPTANCE_FIELDS:
+                    check.add(None, f"acceptance.{key_text(key)}", value, f"one of {sorted(ACCEPTANCE_FIELDS)}",
+                              "unknown field")
+                    continue
+                number = check.number(None, f"acceptance.{key}", value, low=0.0, low_open=True)
+                if number is not None:
+                    acceptance[key] = number
+
     raw_steps = data.get("steps")
     steps = []
     if not isinstance(raw_steps, list) or not raw_steps:
@@ -249,7 +269,7 @@ def from_mapping(data, source="<procedure>", limits=Limits(), text=None):
         text = yaml.safe_dump(data, sort_keys=False)
     return Procedure(name=name, time_limit=time_limit, steps=tuple(steps), latitude=latitude,
                      heading=heading if heading is not None else (0.0 if latitude is not None else None),
-                     description=description, text=text, source=source)
+                     description=description, text=text, source=source, acceptance=acceptance)
 
 
 def _step(check, number, raw):

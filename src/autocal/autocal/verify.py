@@ -1,0 +1,195 @@
+"""`autocal verify`: the verification procedure run (or a recording evaluated) with the calibration in force, and the certificate."""
+
+import pathlib
+import sys
+
+from autocal import rig, store_commands
+
+
+def add_parser(sub):
+    ver = sub.add_parser("verify", help="run the verification procedure with the calibration applied: PASS or FAIL")
+    where = ver.add_mutually_exclusive_group()
+    where.add_argument("--sim", action="store_true", help="the simulated rig (same seed: the same unit)")
+    where.add_argument("--imu-port", metavar="P", help="serial port of the sensor unit (real rig)")
+    where.add_argument("--offline", metavar="RUN", help="evaluate a recorded run directory instead of running one")
+    ver.add_argument("--table-port", metavar="P", help="serial port of the ESP301 (real rig)")
+    ver.add_argument("--unit", metavar="UNIT", help="the unit (default: sim or unit)")
+    ver.add_argument("--calibration", metavar="FILE",
+                     help="calibration file to apply (default: the unit's calibration in force in the store)")
+    ver.add_argument("--procedure", metavar="F", help="verification procedure (default: the shipped verification.yaml)")
+    ver.add_argument("--layout", metavar="F", help="layout file of the sensor unit (default: the rig file's)")
+    ver.add_argument("--params", metavar="F", help="rig parameter file (default: the installed config/rig.yaml)")
+    ver.add_argument("--out", metavar="DIR", help="root of the run directories (default: ./runs)")
+    ver.add_argument("--seed", type=int, help="simulated rig: seed of the error model and the noise")
+    store_commands.add_store_option(ver)
+
+
+def _error(message):
+    from autocal.commands import UserError
+    return UserError(message)
+
+
+def rig_errors(params, params_file):
+    """The uncertainty budget's rig figures from the rig file's `uncertainty` section."""
+    from autocal_store.uncertainty import RigErrors
+    try:
+        return RigErrors.from_params(params.get("uncertainty", {}))
+    except ValueError as exc:
+        raise _error(f"{params_file}: {exc}") from None
+
+
+def _calibration_in_force(args, store):
+    """(Calibration, its run id, where it came from): --calibration FILE or the store's latest of the unit."""
+    from autocal_core import calibration as calibration_file
+    from autocal_store import export
+    from autocal_store.store import StoreError
+    if args.calibration:
+        try:
+            cal = calibration_file.load(args.calibration)
+        except calibration_file.CalibrationError as exc:
+            raise _error(str(exc)) from None
+        return cal, cal.run or "", str(pathlib.Path(args.calibration).resolve())
+    try:
+        record = store.calibration_at(args.unit)
+    except StoreError as exc:
+        raise _error(f"{exc}: calibrate it first, or give --calibration FILE") from None
+    return export.calibration_of(record), record.run, f"store {store.display}"
+
+
+def _observations(run_dir):
+    from calib_solver import observations
+    path = pathlib.Path(run_dir) / "observations.csv"
+    if path.exists():
+        try:
+            return observations.read(path)
+        except observations.ObservationError as exc:
+            raise _error(str(exc)) from None
+    from autocal_core.recording import RecordingError
+    from calib_sequencer.replay import observations_from_bag
+    try:
+        return observations_from_bag(run_dir)
+    except (RecordingError, ValueError, OSError) as exc:
+        raise _error(f"{run_dir}: no observations.csv and no usable recording ({exc})") from None
+
+
+def _procedure(path, params, params_file):
+    from autocal.commands import _plan
+    return _plan(path, params, params_file)
+
+
+def verify(args):
+    from autocal.commands import _check_error_model, _layout_path, _params, run_procedure
+    from autocal_store import runs, verification
+    params_file, params = _params(args)
+    args.unit = args.unit or ("sim" if args.sim else "unit")
+    rig_errors(params, params_file)
+    if args.offline:
+        run_dir = pathlib.Path(args.offline).resolve()
+        if not run_dir.is_dir():
+            raise _error(f"{run_dir}: no such run directory")
+        procedure_path = pathlib.Path(args.procedure) if args.procedure else run_dir / "procedure.yaml"
+        plan = _procedure(procedure_path, params, params_file)
+        layout = _layout_path(args, params)
+    else:
+        procedure_path = pathlib.Path(args.procedure) if args.procedure else rig.share_file(
+            "calib_sequencer", "procedures", "verification.yaml")
+        plan = _procedure(procedure_path, params, params_file)
+        layout = _layout_path(args, params)
+        if args.sim:
+            _check_error_model(params, layout)
+    if not plan.procedure.acceptance:
+        raise _error(f"{procedure_path}: acceptance: missing (a verification procedure states its limits: "
+                     f"acceptance: {{accel_mg: ..., gyro_deg_s: ...}})")
+    with store_commands.open_store(args) as store:
+        cal, cal_run, cal_source = _calibration_in_force(args, store)
+    if not args.offline:
+        out = pathlib.Path(args.out or params.get("calib_sequencer", {}).get("output_root") or "runs").resolve()
+        result, _ = run_procedure(args, procedure_path, plan, params_file, params, layout, out, args.unit,
+                                  lambda result, rig_: 0)
+        if not (result and result.run_directory and (pathlib.Path(result.run_directory) / "observations.csv").exists()):
+            raise _error(f"verification run failed: {result.message if result else 'no result'}")
+        run_dir = pathlib.Path(result.run_directory)
+        _set_aside_solver_outputs(run_dir)
+    obs = _observations(run_dir)
+    try:
+        outcome = verification.evaluate(
+            obs, cal, plan.procedure.acceptance, unit=args.unit, run=run_dir.name,
+            procedure={"name": plan.procedure.name, "sha256": plan.procedure.sha256},
+            calibration_run=cal_run, calibration_source=cal_source)
+    except verification.VerificationError as exc:
+        raise _error(f"{procedure_path}: {exc}") from None
+    _write_result(run_dir, outcome)
+    print(f"run directory: {run_dir}")
+    print(verification.summary(outcome))
+    if not args.offline or not (run_dir / runs.RUN_FILE).exists():
+        store_commands.record_run_file(args, run_dir, layout, kind="verification")
+    store_commands.store_record(args, run_dir)
+    _certificates(args, params, params_file, cal_run, outcome, run_dir)
+    return 0 if outcome["status"] == "PASS" else 1
+
+
+def _set_aside_solver_outputs(run_dir):
+    """The sequencer asks the solver for a fit of every run; a verification's own fit is not the calibration
+    under test, so its files move into solver_fit/ (kept, but never mistaken for the calibration)."""
+    names = ("calibration.yaml", "calConsts.h", "calConsts.c", "report.html")
+    present = [n for n in names if (run_dir / n).exists()]
+    if present:
+        (run_dir / "solver_fit").mkdir(exist_ok=True)
+        for name in present:
+            (run_dir / name).replace(run_dir / "solver_fit" / name)
+
+
+def _write_result(run_dir, outcome):
+    import yaml
+    from autocal_store import runs
+    path = pathlib.Path(run_dir) / runs.VERIFICATION_FILE
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(yaml.safe_dump(outcome, sort_keys=False, default_flow_style=None, width=120))
+    tmp.replace(path)
+
+
+def _certificates(args, params, params_file, cal_run, outcome, run_dir):
+    """The certificate of the verified calibration, with the result, into the verification's run directory and,
+    when it is on this machine, the calibration's own."""
+    from autocal_store import certificate, export
+    from autocal_store.store import StoreError
+    errors = rig_errors(params, params_file)
+    with store_commands.open_store(args) as store:
+        try:
+            record = store.calibration_at(args.unit)
+        except StoreError:
+            return
+        if cal_run and record.run != cal_run:
+            matches = [r for r in store.records(args.unit) if r.run == cal_run]
+            if not matches:
+                return
+            record = matches[-1]
+    cal = export.calibration_of(record)
+    targets = [run_dir]
+    if record.run_directory and pathlib.Path(record.run_directory).is_dir():
+        targets.append(pathlib.Path(record.run_directory))
+    for target in targets:
+        html_file, pdf_file, problem = certificate.write(target, record, cal, errors, outcome)
+        print(f"certificate: {pdf_file or html_file}")
+        if problem:
+            print(f"autocal: {problem}", file=sys.stderr)
+
+
+def write_certificate(args, run_dir):
+    """The certificate of a calibration just stored (not verified yet) into its run directory."""
+    from autocal.commands import _params
+    from autocal_store import certificate, export, runs
+    from autocal_store.store import StoreError
+    params_file, params = _params(args)
+    errors = rig_errors(params, params_file)
+    try:
+        record = runs.calibration_record(run_dir)
+        cal = export.calibration_of(record)
+    except StoreError as exc:
+        print(f"autocal: no certificate: {exc}", file=sys.stderr)
+        return None
+    html_file, pdf_file, problem = certificate.write(run_dir, record, cal, errors, None)
+    print(f"certificate: {pdf_file or html_file}")
+    if problem:
+        print(f"autocal: {problem}", file=sys.stderr)
+    return html_file
