@@ -38,6 +38,9 @@ PYTHON_KEYS = {
     "rosbags": "python3-rosbags-pip",
     "zstandard": "python3-zstandard",
     "lz4": "python3-lz4",
+    "sqlalchemy": "python3-sqlalchemy",
+    "psycopg": "python3-psycopg",
+    "imucal": "python3-imucal-pip",
 }
 # ROS packages whose Python module has the package's name (interface packages: every *_msgs,
 # *_srvs, *_interfaces module). The project's own packages are added from src/.
@@ -54,6 +57,8 @@ ALLOWED_UNUSED_BY_PACKAGE = {
     # Records /joint_states and the imu/... topics: it loads their types by the names the graph
     # advertises (calib_sequencer.node._message_class), so sensor_msgs is needed without an import.
     "calib_sequencer": {"sensor_msgs"},
+    # SQLAlchemy loads psycopg for a postgresql:// store; the package code never imports it by name.
+    "autocal_store": {"python3-psycopg"},
 }
 
 

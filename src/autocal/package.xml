@@ -8,6 +8,7 @@
   <license>MIT</license>
 
   <exec_depend>autocal_core</exec_depend>
+  <exec_depend>autocal_store</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>calib_interfaces</exec_depend>

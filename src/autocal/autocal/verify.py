@@ -140,12 +140,8 @@ def _set_aside_solver_outputs(run_dir):
 
 
 def _write_result(run_dir, outcome):
-    import yaml
     from autocal_store import runs
-    path = pathlib.Path(run_dir) / runs.VERIFICATION_FILE
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(yaml.safe_dump(outcome, sort_keys=False, default_flow_style=None, width=120))
-    tmp.replace(path)
+    return runs.write_verification_file(run_dir, outcome)
 
 
 def _certificates(args, params, params_file, cal_run, outcome, run_dir):

@@ -36,7 +36,7 @@ def calibration_of(record):
     document = (record.document or {}).get("calibration")
     if not document:
         raise StoreError(f"unit {record.unit}: run {record.run} holds no calibration ({record.status})")
-    return calibration_file.loads(yaml.safe_dump(document), source=f"store: unit {record.unit}, run {record.run}")
+    return calibration_file.loads(yaml.safe_dump(document, sort_keys=False), source=f"store: unit {record.unit}, run {record.run}")
 
 
 def imus(record, cal):

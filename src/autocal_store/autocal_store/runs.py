@@ -41,6 +41,15 @@ def write_run_file(run_dir, **fields):
     return path
 
 
+def write_verification_file(run_dir, outcome):
+    """verification_result.yaml: a verification's outcome (autocal_store.verification.evaluate) in its run."""
+    path = pathlib.Path(run_dir) / VERIFICATION_FILE
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(yaml.safe_dump(outcome, sort_keys=False, default_flow_style=None, width=120))
+    tmp.replace(path)
+    return path
+
+
 def read_run_file(run_dir):
     path = pathlib.Path(run_dir) / RUN_FILE
     if not path.exists():
