@@ -423,3 +423,34 @@ def test_a_parameter_out_of_range_is_refused_at_start_up(node_processes, pty, pa
     out = bridge.output()
     assert bridge.process.returncode == 2 and "parameter refused" in out and "Traceback" not in out
     assert all(w in out for w in words), out
+
+
+def test_calibration_from_the_store_by_unit(node_processes, pty, listen, tmp_path):
+    """calibration_unit + store instead of calibration_file: the unit's calibration in force is applied."""
+    from autocal_store import runs
+    from autocal_store.store import Store
+    layout_path, run = tmp_path / "t2.yaml", tmp_path / "20260101T000000Z-test"
+    layout_path.write_text(ACCEL_ONLY_LAYOUT)
+    run.mkdir()
+    (run / "calibration.yaml").write_text(CALIBRATION + "created: '2026-01-01T00:00:00+00:00'\nrun: r1\n")
+    store_path = tmp_path / "lab.sqlite"
+    with Store(store_path) as store:
+        runs.import_run(store, run)
+    layout = load_layout(layout_path)
+    start_bridge(node_processes, pty, f"layout_file:={layout_path}", "calibration_unit:=test",
+                 f"store:={store_path}", "sensor_noise:=['']")
+    listener = listen({"/imu/body/data": Imu})
+    values = np.float32([0.1, -0.2, 0.98, 1.5, 3.0, -2.0, 7.0, 24.5, 7.0]).tolist()
+    counter = 0
+
+    def published():
+        nonlocal counter
+        pty.write(encode_frame(layout, counter, values))
+        counter += 1
+        return listener.get("/imu/body/data")
+    wait_for(published, 60, interval=0.02, message="calibrated data from the stored calibration")
+    msg = listener.get("/imu/body/data")[-1]
+    m_acc = np.array([[1.01, 0.002, -0.001, 0.01], [0.0, 0.99, 0.003, -0.02], [0.001, 0.0, 1.0, 0.005]])
+    a = m_acc @ np.r_[np.array(values[0:3]), 1.0]
+    assert (msg.linear_acceleration.x, msg.linear_acceleration.y, msg.linear_acceleration.z) == \
+        pytest.approx(a * G, rel=1e-9)

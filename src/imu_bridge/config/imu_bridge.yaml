@@ -5,6 +5,8 @@ imu_bridge:
     baud: 921600
     layout_file: ""          # empty: share/autocal_core/layouts/scc4.yaml
     calibration_file: ""     # calib_solver's calibration YAML; empty: raw data only
+    calibration_unit: ""     # or: this unit's calibration in force from the calibration store
+    store: ""                # the store for calibration_unit (SQLite file, postgresql:// URL); empty: $AUTOCAL_STORE
     frame_id_prefix: ""
     rate_hz: 0.0             # 0: the layout's rate_hz
     # Covariance diagonals: SCC1300-D02 datasheet noise; the D04 module (sensors gyro3, acc3) is noisier.

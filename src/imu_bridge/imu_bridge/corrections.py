@@ -15,7 +15,27 @@ def load_corrections(path, layout):
     Raises CalibrationError (unreadable or invalid file) or CalibrationMismatch (a triad of the file is
     not in the layout, or has another kind). Triads of the layout missing from the file are simply absent.
     """
-    calibration = load(path)
+    return check_corrections(load(path), layout, path)
+
+
+def store_corrections(unit, store, layout):
+    """The corrections of a unit's calibration in force in the calibration store (autocal_store).
+
+    Raises CalibrationError when the store cannot give one (no store, no unit, no calibration),
+    CalibrationMismatch as load_corrections does."""
+    from autocal_store.export import calibration_of
+    from autocal_store.store import Store, StoreError, location
+    try:
+        with Store(location(store or None)) as opened:
+            record = opened.calibration_at(unit)
+            source = f"store {opened.display}: unit {unit}, run {record.run}"
+        return check_corrections(calibration_of(record), layout, source), source
+    except StoreError as exc:
+        raise CalibrationError(str(exc)) from None
+
+
+def check_corrections(calibration, layout, path):
+    """The calibration's triads, each checked against the layout (path names where it came from)."""
     for name, triad in calibration.triads.items():
         entry = f"{path}: triads.{name}"
         if name not in layout.triads:
@@ -33,4 +53,4 @@ def load_corrections(path, layout):
     return dict(calibration.triads)
 
 
-__all__ = ["CalibrationError", "CalibrationMismatch", "load_corrections"]
+__all__ = ["CalibrationError", "CalibrationMismatch", "check_corrections", "load_corrections", "store_corrections"]

@@ -18,7 +18,7 @@ from sensor_msgs.msg import Imu, Temperature
 
 from autocal_core.layout import LayoutError, default_layout_file, load_layout
 from autocal_core.params import Param, declare
-from imu_bridge.corrections import CalibrationError, CalibrationMismatch, load_corrections
+from imu_bridge.corrections import CalibrationError, CalibrationMismatch, load_corrections, store_corrections
 from imu_bridge.decoder import FrameDecoder
 from imu_bridge.range_switch import RangeSwitch
 from imu_bridge.serial_link import OPEN, SerialLink
@@ -41,6 +41,10 @@ PARAMS = (
     Param("baud", 921600, "serial baud rate", (1200, 12_000_000)),
     Param("layout_file", "", "layout YAML of the frames; empty: the installed share/autocal_core/layouts/scc4.yaml"),
     Param("calibration_file", "", "calibration YAML of calib_solver; empty: no calibrated imu/<imu>/data"),
+    Param("calibration_unit", "", "unit whose calibration in force comes from the calibration store "
+          "(instead of calibration_file)"),
+    Param("store", "", "calibration store for calibration_unit: SQLite file or postgresql:// URL; "
+          "empty: $AUTOCAL_STORE, else autocal-store.sqlite beside ./runs"),
     Param("frame_id_prefix", "", "prepended to every frame_id of the layout's IMUs"),
     Param("rate_hz", 0.0, "the unit's frame rate for the time stamps' first guess; 0: the layout's rate_hz",
           (0.0, 100_000.0)),
@@ -109,7 +113,7 @@ class ImuBridge(Node):
         self.decoder = FrameDecoder(self.layout)
         self.clock_model = SampleClock(p["rate_hz"] or self.layout.rate_hz)
         self.calibration_status = "none"
-        self.corrections = self._load_calibration(p["calibration_file"])
+        self.corrections = self._load_calibration(p["calibration_file"], p["calibration_unit"], p["store"])
         self.range_switch = self._make_range_switch(p)
         self._high_indices = self.layout.triads[self.range_switch.high].indices if self.range_switch else None
         qos = QoSProfile(depth=p["queue_depth"], reliability=ReliabilityPolicy.RELIABLE)
@@ -136,11 +140,16 @@ class ImuBridge(Node):
     def _params(self):
         return {p.name: self.get_parameter(p.name).value for p in PARAMS}
 
-    def _load_calibration(self, path):
-        if not path:
+    def _load_calibration(self, path, unit="", store=""):
+        if not path and not unit:
             return {}
         try:
-            corrections = load_corrections(path, self.layout)
+            if path and unit:
+                raise CalibrationError(f"calibration_file {path} and calibration_unit {unit}: give one of them")
+            if unit:
+                corrections, path = store_corrections(unit, store, self.layout)
+            else:
+                corrections = load_corrections(path, self.layout)
         except (CalibrationError, CalibrationMismatch) as exc:
             self.calibration_status = f"refused: {exc}"
             self.get_logger().error(f"calibration refused, publishing raw data only: {exc}")
