@@ -131,3 +131,26 @@ def test_calibrate_then_verify_on_the_simulated_rig(tmp_path):
     assert code == 1 and "\nFAIL\n" in out, out + err
     code, out, _ = autocal("units", "--store", store, cwd=tmp_path)
     assert code == 0 and "U1" in out and "FAIL" in out.splitlines()[-1]
+
+
+def test_a_drifting_simulated_unit_is_flagged_in_its_history(tmp_path):
+    """The error model's run_drift ages the unit by its calibrations in the store: history flags it."""
+    from ament_index_python.packages import get_package_share_directory
+    share = pathlib.Path(get_package_share_directory("rig_sim"), "config")
+    model = yaml.safe_load((share / "error_model_scc4.yaml").read_text())
+    model["run_drift"] = {"accel": {"bias": 0.002}, "gyro": {"bias": 0.05}}
+    (tmp_path / "drifting.yaml").write_text(yaml.safe_dump(model, sort_keys=False))
+    params = yaml.safe_load((ROOT / "src" / "autocal" / "config" / "rig.yaml").read_text())
+    params["rig_sim"]["ros__parameters"]["error_model_file"] = str(tmp_path / "drifting.yaml")
+    (tmp_path / "rig.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    store = tmp_path / "lab.sqlite"
+    for _ in range(2):
+        code, out, err = autocal("calibrate", "--sim", "--unit", "D1", "--procedure", SHORT, "--params",
+                                 tmp_path / "rig.yaml", "--out", tmp_path / "runs", "--store", store,
+                                 cwd=tmp_path, timeout=400)
+        assert code == 0, out + err
+    code, out, err = autocal("history", "D1", "--store", store, cwd=tmp_path)
+    lines = out.strip().splitlines()
+    assert code == 0 and len(lines) == 2, out + err
+    assert "first calibration" in lines[0] and "DRIFT" not in lines[0]
+    assert "DRIFT" in lines[1] and "acc1.bias" in lines[1] and "gyro_lo.bias" in lines[1]

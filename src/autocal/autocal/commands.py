@@ -136,6 +136,7 @@ class _Rig:
         self.imu_port = str(self.work / "imu") if self.sim else args.imu_port
         self.table_port = str(self.work / "table") if self.sim else args.table_port
         self.seed = getattr(args, "seed", None)
+        self.run_index = getattr(args, "run_index", 0)
 
     def alive(self):
         dead = self.graph.dead()
@@ -151,6 +152,8 @@ class _Rig:
                              "truth_file": str(self.truth_file), "layout_file": str(self.layout)}
                 if self.seed is not None:
                     overrides["seed"] = self.seed
+                if self.run_index:
+                    overrides["run_index"] = self.run_index
                 self.graph.start("rig_sim", overrides)
                 deadline = time.monotonic() + 30.0
                 while not (os.path.exists(self.table_port) and os.path.exists(self.imu_port)):
@@ -196,6 +199,9 @@ def calibrate(args):
         _check_error_model(params, layout)
     out = pathlib.Path(args.out or params.get("calib_sequencer", {}).get("output_root") or "runs").resolve()
     unit = args.unit or ("sim" if args.sim else "unit")
+    if args.sim:
+        from autocal import store_commands
+        args.run_index = store_commands.runs_before(args, unit)
     result, code = run_procedure(args, procedure, plan, params_file, params, layout, out, unit, _report_run)
     return _finish_run(args, result, layout, code)
 

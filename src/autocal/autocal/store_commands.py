@@ -70,6 +70,12 @@ def open_store(args):
         raise _user_error(str(exc)) from None
 
 
+def runs_before(args, unit, kind="calibration"):
+    """The unit's calibrations in the store: the simulated unit ages by as many runs (error model run_drift)."""
+    with open_store(args) as store:
+        return store.count(unit, kind)
+
+
 def software_version():
     """autocal's version and, in a git checkout, its commit."""
     try:
@@ -173,7 +179,7 @@ def history(args):
         if not store.has_unit(args.unit):
             raise _user_error(f"store {store.display}: no unit {args.unit!r} (units: "
                               f"{', '.join(n for n, _, _ in store.units()) or 'none'})")
-        entries = hist.history(store.records(args.unit))
+        entries = hist.history(store.records(args.unit, with_document=False))
         if not entries:
             print(f"unit {args.unit}: no calibration in {store.display}")
         for entry in entries:

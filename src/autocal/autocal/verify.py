@@ -97,6 +97,8 @@ def verify(args):
         layout = _layout_path(args, params)
         if args.sim:
             _check_error_model(params, layout)
+            # The unit as it was at its last calibration (the simulator ages it by run_drift per run).
+            args.run_index = max(store_commands.runs_before(args, args.unit) - 1, 0)
     if not plan.procedure.acceptance:
         raise _error(f"{procedure_path}: acceptance: missing (a verification procedure states its limits: "
                      f"acceptance: {{accel_mg: ..., gyro_deg_s: ...}})")

@@ -41,10 +41,10 @@ def _fmt(value, digits=5):
 
 
 def _table(headers, rows):
-    head = "".join(f"<th>{_e(h)}</th>" for h in headers)
+    head = "".join(f"<th>{_e(h)}</th>" for h in headers) if any(headers) else ""
     body = "".join("<tr>" + "".join(c if c.startswith("<td") else f"<td>{_e(c)}</td>" for c in row) + "</tr>"
                    for row in rows)
-    return f"<table><tr>{head}</tr>{body}</table>"
+    return f"<table>{f'<tr>{head}</tr>' if head else ''}{body}</table>"
 
 
 def _n(text):

@@ -275,12 +275,14 @@ class Store:
         """[(name, last calibration Record or None, last verification Record or None)], by name."""
         with self.engine.connect() as conn:
             names = conn.execute(sa.select(schema.units.c.name).order_by(schema.units.c.name)).scalars().all()
-        return [(name, self.latest(name, "calibration"), self.latest(name, "verification")) for name in names]
+        return [(name, self.latest(name, "calibration", with_document=False),
+                 self.latest(name, "verification", with_document=False)) for name in names]
 
     def records(self, unit, kind="calibration", until=None, with_document=True) -> list:
         """A unit's records of one kind, oldest first (up to `until`, a time, when given)."""
         rec = schema.records.c
-        query = (sa.select(schema.records, schema.units.c.name.label("unit_name"))
+        columns = [c for c in schema.records.c if with_document or c.name != "document"]
+        query = (sa.select(*columns, schema.units.c.name.label("unit_name"))
                  .join(schema.units, schema.units.c.id == rec.unit_id)
                  .where(schema.units.c.name == unit, rec.kind == kind).order_by(rec.time, rec.id))
         if until is not None:
@@ -304,20 +306,27 @@ class Store:
                        document=row.document if with_document else {}, triads=triads.get(row.id, []),
                        verifies=verified.get(row.verifies), id=row.id, stored=row.stored) for row in rows]
 
-    def latest(self, unit, kind="calibration", until=None) -> Optional[Record]:
-        found = self.records(unit, kind, until)
-        return found[-1] if found else None
+    def latest(self, unit, kind="calibration", until=None, with_document=True) -> Optional[Record]:
+        found = self.records(unit, kind, until, with_document=False)
+        return self._with_document(found[-1]) if found and with_document else (found[-1] if found else None)
+
+    def _with_document(self, record):
+        """The record with its document, read for it alone (a unit's list is read without them)."""
+        with self.engine.connect() as conn:
+            record.document = conn.execute(sa.select(schema.records.c.document)
+                                           .where(schema.records.c.id == record.id)).scalar_one()
+        return record
 
     def calibration_at(self, unit, when=None) -> Record:
         """The calibration in force at a time: the last one of the unit made by then that succeeded."""
         if not self.has_unit(unit):
             raise StoreError(f"store {self.display}: no unit {unit!r} (units: "
                              f"{', '.join(n for n, _, _ in self.units()) or 'none'})")
-        usable = [r for r in self.records(unit, "calibration", when) if r.status != "failed"]
+        usable = [r for r in self.records(unit, "calibration", when, with_document=False) if r.status != "failed"]
         if not usable:
             at = f" by {when}" if when else ""
             raise StoreError(f"store {self.display}: unit {unit!r} has no calibration{at}")
-        return usable[-1]
+        return self._with_document(usable[-1])
 
     def has_unit(self, unit):
         with self.engine.connect() as conn:

@@ -25,6 +25,9 @@ models:                           # datasheet figures and LSB: docs/sensor-unit.
 draw:                             # standard deviations of the drawn parameters
   accel: {bias: 0.02, scale: 0.01, misalignment: 0.005, bias_tc: 0.0001, scale_tc: 0.00005}
   gyro: {bias: 0.5, scale: 0.01, misalignment: 0.005, bias_tc: 0.005, scale_tc: 0.00005}
+# run_drift:                     # optional: what each earlier run of the unit (rig_sim's run_index,
+#   accel: {bias: 0.001, scale: 0.0005}   # autocal: the unit's calibrations in the store) adds to every
+#   gyro: {bias: 0.01, scale: 0.0005}     # sensor of the kind: bias in g or deg/s, scale relative
 sensors:
   # mounting: the unit axis each module axis (x, y, z) points along. bias_instability: a
   # first-order Gauss-Markov bias (steady sigma, correlation time), starting at 0 so the truth

@@ -9,6 +9,7 @@ rig_sim:
     error_model_file: ""                       # empty: rig_sim's config/error_model_<layout>.yaml
     truth_file: /tmp/autocal_sim/truth.yaml
     seed: 0
+    run_index: 0                               # the unit's earlier runs: ages it by the error model's run_drift
     latitude_deg: 49.2                         # Brno
     heading_deg: 0.0
     mount: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]

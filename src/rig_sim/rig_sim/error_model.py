@@ -25,7 +25,9 @@ UNITS = {"accel": "g", "gyro": "deg/s"}
 AXES = ("x", "y", "z")
 _UNIT_AXES = {"+x": (0, 1.0), "-x": (0, -1.0), "+y": (1, 1.0), "-y": (1, -1.0), "+z": (2, 1.0), "-z": (2, -1.0)}
 
-_TOP = {"format", "layout", "firmware", "temperature", "models", "draw", "sensors"}
+_TOP = {"format", "layout", "firmware", "temperature", "models", "draw", "sensors", "run_drift"}
+# run_drift.<kind>: what each run adds to every sensor of the kind (the unit ages between calibrations).
+_RUN_DRIFT = {"bias", "scale"}
 _FIRMWARE = {"internal_rate_hz", "decimation", "filter_cutoff_hz"}
 _TEMPERATURE = {"start_c", "reference_c", "drift_c_per_h", "amplitude_c", "period_s"}
 _MODEL = {"range", "counts_per_unit", "noise_rms"}
@@ -180,24 +182,27 @@ class ErrorModel:
         return out
 
 
-def load_error_model(path, layout, seed=0):
-    """Reads, validates and draws an error model file for a layout; raises ErrorModelError."""
+def load_error_model(path, layout, seed=0, run_index=0):
+    """Reads, validates and draws an error model file for a layout; raises ErrorModelError.
+
+    run_index: the unit's runs before this one; with the model's `run_drift` each adds its bias and
+    scale steps (the same seed keeps the unit, run_index ages it)."""
     path = pathlib.Path(path)
     try:
         data = load_yaml(path, "error model file")
     except InputError as exc:
         raise ErrorModelError(path, "(file)", exc.reason) from None
-    return build_error_model(data, layout, seed, path)
+    return build_error_model(data, layout, seed, path, run_index)
 
 
-def build_error_model(data, layout, seed=0, path="<data>"):
+def build_error_model(data, layout, seed=0, path="<data>", run_index=0):
     """Validates error model data (as loaded from YAML) against a layout and draws its parameters."""
-    return _Builder(path, layout, seed).build(data)
+    return _Builder(path, layout, seed, run_index).build(data)
 
 
 class _Builder:
-    def __init__(self, path, layout, seed):
-        self.path, self.layout, self.seed = path, layout, int(seed)
+    def __init__(self, path, layout, seed, run_index=0):
+        self.path, self.layout, self.seed, self.run_index = path, layout, int(seed), int(run_index)
         self.rng = np.random.default_rng(self.seed)
 
     def fail(self, entry, reason):
@@ -259,6 +264,16 @@ class _Builder:
         if not isinstance(sensors, dict) or not sensors:
             self.fail("sensors", "must be a non-empty mapping of name -> sensor")
         built = {name: self.sensor(name, item, models, draw) for name, item in sensors.items()}
+        drift = self.mapping(data.get("run_drift", {}), "run_drift", KINDS)
+        for kind in KINDS:
+            step = self.mapping(drift.get(kind, {}), f"run_drift.{kind}", _RUN_DRIFT)
+            for sensor in built.values():
+                if sensor.kind == kind:
+                    # After every draw, so drift never changes what the seed gives the other parameters.
+                    sensor.bias = sensor.bias + self.run_index * self.number(
+                        step.get("bias", 0.0), f"run_drift.{kind}.bias", -1e3, 1e3)
+                    sensor.scale = sensor.scale + self.run_index * self.number(
+                        step.get("scale", 0.0), f"run_drift.{kind}.scale", -0.01, 0.01)
         model = ErrorModel(str(self.path), self.layout, firmware, temperature, built, self.seed)
         self.check_coverage(model)
         return model

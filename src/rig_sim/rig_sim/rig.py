@@ -66,6 +66,7 @@ class RigOptions:
     error_model_file: object = None      # None: error_model_<layout stem>.yaml
     truth_file: object = None
     seed: int = 0
+    run_index: int = 0                   # the unit's earlier runs: ages it by the error model's run_drift
     latitude_deg: float = 49.2
     heading_deg: float = 0.0
     mount: object = None                 # R_mount, 3x3 (None: identity)
@@ -91,7 +92,7 @@ class SimulatedRig:
         self.layout = load_layout(layout_file)
         model_file = (pathlib.Path(opts.error_model_file) if opts.error_model_file
                       else default_error_model_file(layout_file))
-        self.model = load_error_model(model_file, self.layout, seed=opts.seed)
+        self.model = load_error_model(model_file, self.layout, seed=opts.seed, run_index=opts.run_index)
         self._apply_overrides()
         self.table = Esp301Emulator(replace(opts.esp301, seed=opts.seed), link_path=opts.table_link)
         self.unit = None
