@@ -199,9 +199,10 @@ def calibrate(args):
         _check_error_model(params, layout)
     out = pathlib.Path(args.out or params.get("calib_sequencer", {}).get("output_root") or "runs").resolve()
     unit = args.unit or ("sim" if args.sim else "unit")
-    if args.sim:
-        from autocal import store_commands
-        args.run_index = store_commands.runs_before(args, unit)
+    from autocal import store_commands
+    # The store opens before the run, so a wrong --store fails in a second, not after the run; the
+    # simulated unit ages by its calibrations there (error model run_drift).
+    args.run_index = store_commands.runs_before(args, unit)
     result, code = run_procedure(args, procedure, plan, params_file, params, layout, out, unit, _report_run)
     return _finish_run(args, result, layout, code)
 

@@ -126,12 +126,13 @@ def store_record(args, run_dir):
     from autocal_store.store import StoreError
     try:
         with open_store(args) as store:
-            record, added = runs.import_run(store, run_dir)
+            stored = runs.store_all(store, run_dir)
     except (StoreError, UserError) as exc:  # the run is safe in its directory whatever the store did
         print(f"autocal: the run is in {run_dir} but not in the store: {exc}; store it later with "
               f"`autocal store import {run_dir}`", file=sys.stderr)
         return 1
-    print(f"store: {record.kind} {record.run} of unit {record.unit} ({record.status}) in {store.display}")
+    for record, _ in stored:
+        print(f"store: {record.kind} {record.run} of unit {record.unit} ({record.status}) in {store.display}")
     return 0
 
 
@@ -148,11 +149,12 @@ def store_import(args):
     from autocal_store.store import StoreError
     with open_store(args) as store:
         try:
-            record, added = runs.import_run(store, args.run, args.unit)
+            stored = runs.store_all(store, args.run, args.unit)
         except StoreError as exc:
             raise _user_error(str(exc)) from None
-        what = "stored" if added else "already in the store"
-        print(f"{what}: {record.kind} {record.run} of unit {record.unit} ({record.status}) in {store.display}")
+        for record, added in stored:
+            what = "stored" if added else "already in the store"
+            print(f"{what}: {record.kind} {record.run} of unit {record.unit} ({record.status}) in {store.display}")
     return 0
 
 

@@ -160,7 +160,8 @@ def print_pdf(html_file, pdf_file, timeout=120.0):
     pdf_file = pathlib.Path(pdf_file)
     with tempfile.TemporaryDirectory(prefix="autocal-chromium-") as profile:
         tmp = pdf_file.with_name(pdf_file.name + ".tmp.pdf")
-        cmd = [browser, "--headless", "--no-sandbox", "--disable-gpu", "--no-pdf-header-footer",
+        cmd = [browser, "--headless", "--no-sandbox", "--disable-gpu", "--no-pdf-header-footer", "--no-first-run",
+               "--disable-extensions", "--disable-background-networking", "--disable-component-update",
                f"--user-data-dir={profile}", f"--print-to-pdf={tmp}", pathlib.Path(html_file).resolve().as_uri()]
         done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout,
                               env={**os.environ, "HOME": profile})

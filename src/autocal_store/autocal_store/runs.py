@@ -190,16 +190,29 @@ def verification_record(run_dir, unit=None) -> Record:
                   verifies=(data.get("calibration") or {}).get("run") or None)
 
 
-def record_of(run_dir, unit=None) -> Record:
-    """The record a run directory holds: a verification when it has verification_result.yaml."""
+def records_of(run_dir, unit=None) -> list:
+    """The records a run directory holds: its calibration (also a failed one) unless it is a verification
+    run, and its verification when it has verification_result.yaml (a recording verified offline has both)."""
     run_dir = pathlib.Path(run_dir)
-    if (run_dir / VERIFICATION_FILE).exists():
-        return verification_record(run_dir, unit)
-    return calibration_record(run_dir, unit)
+    found = []
+    verified = (run_dir / VERIFICATION_FILE).exists()
+    if (run_dir / "calibration.yaml").exists() or not verified:
+        found.append(calibration_record(run_dir, unit))
+    if verified:
+        found.append(verification_record(run_dir, unit))
+    return found
 
 
 def import_run(store, run_dir, unit=None):
-    """Stores a run directory's record; returns (record, added)."""
-    record = record_of(run_dir, unit)
-    record.id, added = store.add(record)
-    return record, added
+    """Stores a run directory's records (calibration first, so a verification finds it); returns the last
+    record and whether it was added (all records are in `store_all`'s answer)."""
+    return store_all(store, run_dir, unit)[-1]
+
+
+def store_all(store, run_dir, unit=None):
+    """[(record, added)] for every record of a run directory, each in its own transaction."""
+    out = []
+    for record in records_of(run_dir, unit):
+        record.id, added = store.add(record)
+        out.append((record, added))
+    return out

@@ -320,3 +320,34 @@ def test_a_directory_that_is_no_run_is_refused(tmp_path):
     with Store(tmp_path / "s.sqlite") as store:
         with pytest.raises(StoreError, match="no unit named|not a run directory"):
             runs.import_run(store, tmp_path / "empty")
+
+
+def test_a_recording_verified_offline_keeps_its_calibration_and_adds_the_verification(tmp_path, run_copy):
+    from autocal_store import verification
+    from calib_solver import observations
+    cal = calibration_file.load(run_copy / "calibration.yaml")
+    outcome = verification.evaluate(
+        observations.read(run_copy / "observations.csv"), cal, {"accel_mg": 1.0, "gyro_deg_s": 0.01},
+        unit="sim", run="v-" + run_copy.name, procedure={"name": "short", "sha256": "0" * 64},
+        calibration_run=cal.run, calibration_source="file")
+    assert outcome["status"] == "PASS"     # a calibration against its own windows: residuals ~ 0
+    runs.write_verification_file(run_copy, outcome)
+    with Store(tmp_path / "s.sqlite") as store:
+        stored = runs.store_all(store, run_copy)
+        assert [(r.kind, added) for r, added in stored] == [("calibration", True), ("verification", True)]
+        ver = store.latest("sim", "verification")
+        assert ver.verifies == cal.run and ver.status == "PASS"
+        assert store.calibration_at("sim").run == cal.run
+
+
+def test_the_identity_fails_verification_on_every_triad(run_copy):
+    from autocal_store import verification
+    from calib_solver import observations
+    cal = calibration_file.load(run_copy / "calibration.yaml")
+    identity = calibration_file.Calibration.identity({n: t.kind for n, t in cal.triads.items()})
+    outcome = verification.evaluate(
+        observations.read(run_copy / "observations.csv"), identity, {"accel_mg": 2.0, "gyro_deg_s": 0.05},
+        unit="sim", run="v", procedure={"name": "short"}, calibration_run="", calibration_source="identity")
+    assert outcome["status"] == "FAIL"
+    assert {t["status"] for t in outcome["triads"].values()} == {"FAIL"}
+    assert verification.summary(outcome).splitlines()[-1] == "FAIL"
