@@ -81,16 +81,18 @@ def verify(args):
     from autocal.commands import _check_error_model, _layout_path, _params, run_procedure
     from autocal_store import runs, verification
     params_file, params = _params(args)
-    args.unit = args.unit or ("sim" if args.sim else "unit")
     rig_errors(params, params_file)
     if args.offline:
         run_dir = pathlib.Path(args.offline).resolve()
         if not run_dir.is_dir():
             raise _error(f"{run_dir}: no such run directory")
+        # The recording's own unit unless --unit says otherwise.
+        args.unit = args.unit or runs.read_run_file(run_dir).get("unit") or runs.unit_of_directory(run_dir) or "unit"
         procedure_path = pathlib.Path(args.procedure) if args.procedure else run_dir / "procedure.yaml"
         plan = _procedure(procedure_path, params, params_file)
         layout = _layout_path(args, params)
     else:
+        args.unit = args.unit or ("sim" if args.sim else "unit")
         procedure_path = pathlib.Path(args.procedure) if args.procedure else rig.share_file(
             "calib_sequencer", "procedures", "verification.yaml")
         plan = _procedure(procedure_path, params, params_file)

@@ -73,6 +73,11 @@ def _dir_identity(run_dir):
     return utc_time(stamp), match.group(2)
 
 
+def unit_of_directory(run_dir):
+    """The unit a run directory's name `<time>-<unit>` gives, or None."""
+    return _dir_identity(run_dir)[1]
+
+
 def procedure_identity(run_dir):
     """(name, sha256) of the run's procedure.yaml (the text run), or ("", "")."""
     path = pathlib.Path(run_dir) / "procedure.yaml"
