@@ -113,28 +113,9 @@ def test_verify_offline_passes_with_the_calibration_and_fails_with_the_identity(
     assert code == 1 and "\nFAIL\n" in out, out + err
 
 
-def test_calibrate_then_verify_on_the_simulated_rig(tmp_path):
-    store = tmp_path / "lab.sqlite"
-    code, out, err = autocal("calibrate", "--sim", "--unit", "U1", "--procedure", SHORT, "--out", tmp_path / "runs",
-                             "--store", store, cwd=tmp_path, timeout=400)
-    assert code == 0, out + err
-    assert "store: calibration" in out and "of unit U1" in out
-    cal_run = next((tmp_path / "runs").iterdir())
-    assert (cal_run / "certificate.html").exists() and (cal_run / "run.yaml").exists()
-
-    code, out, err = autocal("verify", "--sim", "--unit", "U1", "--out", tmp_path / "runs", "--store", store,
-                             cwd=tmp_path, timeout=600)
-    assert code == 0 and "\nPASS\n" in out, out + err
-    identity = _identity(tmp_path / "identity.yaml", cal_run / "calibration.yaml")
-    code, out, err = autocal("verify", "--sim", "--unit", "U1", "--calibration", identity, "--out", tmp_path / "runs",
-                             "--store", store, cwd=tmp_path, timeout=600)
-    assert code == 1 and "\nFAIL\n" in out, out + err
-    code, out, _ = autocal("units", "--store", store, cwd=tmp_path)
-    assert code == 0 and "U1" in out and "FAIL" in out.splitlines()[-1]
-
-
-def test_a_drifting_simulated_unit_is_flagged_in_its_history(tmp_path):
-    """The error model's run_drift ages the unit by its calibrations in the store: history flags it."""
+def test_a_drifting_simulated_unit_calibrated_twice_then_verified(tmp_path):
+    """Calibrate twice (the error model's run_drift ages the unit by its calibrations in the store: history
+    flags it), then verify on the rig: PASS with the calibration in force, FAIL with the identity."""
     from ament_index_python.packages import get_package_share_directory
     share = pathlib.Path(get_package_share_directory("rig_sim"), "config")
     model = yaml.safe_load((share / "error_model_scc4.yaml").read_text())
@@ -143,14 +124,29 @@ def test_a_drifting_simulated_unit_is_flagged_in_its_history(tmp_path):
     params = yaml.safe_load((ROOT / "src" / "autocal" / "config" / "rig.yaml").read_text())
     params["rig_sim"]["ros__parameters"]["error_model_file"] = str(tmp_path / "drifting.yaml")
     (tmp_path / "rig.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
-    store = tmp_path / "lab.sqlite"
+    store, runs = tmp_path / "lab.sqlite", tmp_path / "runs"
+    common = ("--params", tmp_path / "rig.yaml", "--out", runs, "--store", store)
     for _ in range(2):
-        code, out, err = autocal("calibrate", "--sim", "--unit", "D1", "--procedure", SHORT, "--params",
-                                 tmp_path / "rig.yaml", "--out", tmp_path / "runs", "--store", store,
+        code, out, err = autocal("calibrate", "--sim", "--unit", "D1", "--procedure", SHORT, *common,
                                  cwd=tmp_path, timeout=400)
         assert code == 0, out + err
+        assert "store: calibration" in out and "of unit D1" in out
+    last = sorted(runs.iterdir())[-1]
+    assert (last / "certificate.html").exists() and (last / "certificate.pdf").exists()
+    assert yaml.safe_load((last / "run.yaml").read_text())["unit"] == "D1"
+
     code, out, err = autocal("history", "D1", "--store", store, cwd=tmp_path)
     lines = out.strip().splitlines()
     assert code == 0 and len(lines) == 2, out + err
     assert "first calibration" in lines[0] and "DRIFT" not in lines[0]
     assert "DRIFT" in lines[1] and "acc1.bias" in lines[1] and "gyro_lo.bias" in lines[1]
+
+    # The rig's unit as it was at its last calibration: the calibration in force passes.
+    code, out, err = autocal("verify", "--sim", "--unit", "D1", *common, cwd=tmp_path, timeout=600)
+    assert code == 0 and "\nPASS\n" in out, out + err
+    identity = _identity(tmp_path / "identity.yaml", last / "calibration.yaml")
+    code, out, err = autocal("verify", "--sim", "--unit", "D1", "--calibration", identity, *common,
+                             cwd=tmp_path, timeout=600)
+    assert code == 1 and "\nFAIL\n" in out, out + err
+    code, out, _ = autocal("units", "--store", store, cwd=tmp_path)
+    assert code == 0 and "D1" in out and out.splitlines()[-1].endswith("FAIL")

@@ -25,7 +25,6 @@ def add_parsers(sub):
     imp.add_argument("run", metavar="RUN")
     imp.add_argument("--unit", metavar="NAME", help="the unit, when the run directory does not name it")
     add_store_option(imp)
-    add_store_option(store)
 
     units = sub.add_parser("units", help="every unit in the store, its last calibration and verification")
     add_store_option(units)
