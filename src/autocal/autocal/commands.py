@@ -21,8 +21,11 @@ class UserError(RuntimeError):
 
 
 def run(args):
+    from autocal import store_commands, verify
     handler = {"calibrate": calibrate, "up": up, "solve": solve, "recalibrate": recalibrate, "recover": recover,
-               "validate": validate, "table": table, "live": live, "lab-profile": lab_profile}[args.command]
+               "validate": validate, "table": table, "live": live, "lab-profile": lab_profile, "verify": verify.verify,
+               "store": store_commands.store_import, "units": store_commands.units,
+               "history": store_commands.history, "export": store_commands.export}[args.command]
     return handler(args)
 
 
@@ -136,6 +139,7 @@ class _Rig:
         self.imu_port = str(self.work / "imu") if self.sim else args.imu_port or "the running graph's sensor unit"
         self.table_port = str(self.work / "table") if self.sim else args.table_port or "the running graph's table"
         self.seed = getattr(args, "seed", None)
+        self.run_index = getattr(args, "run_index", 0)
 
     def alive(self):
         dead = self.graph.dead()
@@ -153,6 +157,8 @@ class _Rig:
                              "truth_file": str(self.truth_file), "layout_file": str(self.layout)}
                 if self.seed is not None:
                     overrides["seed"] = self.seed
+                if self.run_index:
+                    overrides["run_index"] = self.run_index
                 self.graph.start("rig_sim", overrides)
                 deadline = time.monotonic() + 30.0
                 while not (os.path.exists(self.table_port) and os.path.exists(self.imu_port)):
@@ -206,6 +212,16 @@ def calibrate(args):
         _check_error_model(params, layout)
     out = pathlib.Path(args.out or params.get("calib_sequencer", {}).get("output_root") or "runs").resolve()
     unit = args.unit or ("sim" if args.sim else "unit")
+    from autocal import store_commands
+    # The store opens before the run, so a wrong --store fails in a second, not after the run; the
+    # simulated unit ages by its calibrations there (error model run_drift).
+    args.run_index = store_commands.runs_before(args, unit)
+    result, code = run_procedure(args, procedure, plan, params_file, params, layout, out, unit, _report_run)
+    return _finish_run(args, result, layout, code)
+
+
+def run_procedure(args, procedure, plan, params_file, params, layout, out, unit, report):
+    """Runs a procedure on the rig (simulated or real) through the node graph; returns (result, report's code)."""
     work = pathlib.Path(tempfile.mkdtemp(prefix="autocal-"))
     rig_ = _Rig(args, params_file, params, layout, work)
     print(f"autocal: {plan.procedure.name}: {len(plan.steps)} steps, planned {plan.total_time:.0f} s on the "
@@ -234,7 +250,7 @@ def calibrate(args):
         finally:
             progress.finish()
         handle = None
-        return _report_run(result, rig_)
+        code = report(result, rig_)
     except KeyboardInterrupt:
         if client is not None:
             _interrupt(client, handle)
@@ -244,6 +260,20 @@ def calibrate(args):
             client.close()
         rig_.stop()
         _keep_with_run(result, rig_, work)
+    return result, code
+
+
+def _finish_run(args, result, layout, code):
+    """A finished run goes into the calibration store, and its certificate into the run directory."""
+    from autocal import store_commands
+    if not (result.run_directory and pathlib.Path(result.run_directory).is_dir()):
+        return code
+    stored = store_commands.record_run(args, result.run_directory, layout,
+                                       message="" if result.success else result.message)
+    if code == 0:
+        from autocal import verify
+        verify.write_certificate(args, result.run_directory)
+    return code or stored
 
 
 def _rig_text(rig_):

@@ -5,6 +5,8 @@ imu_bridge:
     baud: 921600
     layout_file: ""          # empty: share/autocal_core/layouts/scc4.yaml
     calibration_file: ""     # calib_solver's calibration YAML; empty: raw data only
+    calibration_unit: ""     # or: this unit's calibration in force from the calibration store
+    store: ""                # the store for calibration_unit (SQLite file, postgresql:// URL); empty: $AUTOCAL_STORE
     frame_id_prefix: ""
     frame_ids: [""]          # per-IMU frame_id overrides, "imu=frame_id"; empty: the layout's frame_id
     qos: reliable            # or sensor_data (best effort), as a robot's graph may want

@@ -20,7 +20,7 @@ from std_srvs.srv import Trigger
 
 from autocal_core.layout import LayoutError, default_layout_file, load_layout
 from autocal_core.params import Param, declare
-from imu_bridge.corrections import CalibrationError, CalibrationMismatch, load_corrections
+from imu_bridge.corrections import CalibrationError, CalibrationMismatch, load_corrections, store_corrections
 from imu_bridge.decoder import FrameDecoder
 from imu_bridge.range_switch import RangeSwitch
 from imu_bridge.serial_link import OPEN, SerialLink
@@ -43,6 +43,10 @@ PARAMS = (
     Param("baud", 921600, "serial baud rate", (1200, 12_000_000)),
     Param("layout_file", "", "layout YAML of the frames; empty: the installed share/autocal_core/layouts/scc4.yaml"),
     Param("calibration_file", "", "calibration YAML of calib_solver; empty: no calibrated imu/<imu>/data"),
+    Param("calibration_unit", "", "unit whose calibration in force comes from the calibration store "
+          "(instead of calibration_file)"),
+    Param("store", "", "calibration store for calibration_unit: SQLite file or postgresql:// URL; "
+          "empty: $AUTOCAL_STORE, else autocal-store.sqlite beside ./runs"),
     Param("frame_id_prefix", "", "prepended to every frame_id of the layout's IMUs"),
     Param("frame_ids", [""], "per-IMU frame_id overrides, 'imu=frame_id' (default: the layout's frame_id)"),
     Param("qos", "reliable", "QoS of the published streams: reliable, or sensor_data (best effort, as "
@@ -117,7 +121,7 @@ class ImuBridge(Node):
         self.decoder = FrameDecoder(self.layout)
         self.clock_model = SampleClock(p["rate_hz"] or self.layout.rate_hz)
         self.calibration_status = "none"
-        corrections = self._load_calibration(p["calibration_file"])
+        corrections = self._load_calibration(p["calibration_file"], p["calibration_unit"], p["store"])
         self.range_switch = self._make_range_switch(p)
         self._high_indices = self.layout.triads[self.range_switch.high].indices if self.range_switch else None
         if p["qos"] not in QOS_CHOICES:
@@ -154,16 +158,26 @@ class ImuBridge(Node):
     def _params(self):
         return {p.name: self.get_parameter(p.name).value for p in PARAMS}
 
-    def _load_calibration(self, path):
-        if not path:
-            return {}
-        try:
+    def _read_calibration(self, path, unit="", store=""):
+        """(corrections, where they came from): a calibration file, or the unit's calibration in force in the
+        store; ({}, "none") for neither. Raises CalibrationError / CalibrationMismatch."""
+        if not path and not unit:
+            return {}, "none"
+        if path and unit:
+            raise CalibrationError(f"calibration_file {path} and calibration_unit {unit}: give one of them")
+        if unit:
+            corrections, path = store_corrections(unit, store, self.layout)
+        else:
             corrections = load_corrections(path, self.layout)
+        return corrections, f"{path} ({', '.join(corrections)})"
+
+    def _load_calibration(self, path, unit="", store=""):
+        try:
+            corrections, self.calibration_status = self._read_calibration(path, unit, store)
         except (CalibrationError, CalibrationMismatch) as exc:
             self.calibration_status = f"refused: {exc}"
             self.get_logger().error(f"calibration refused, publishing raw data only: {exc}")
             return {}
-        self.calibration_status = f"{path} ({', '.join(corrections)})"
         return corrections
 
     def _frame_ids(self, p):
@@ -180,37 +194,36 @@ class ImuBridge(Node):
         return {name: p["frame_id_prefix"] + overrides.get(name, imu.frame_id) for name, imu in self.layout.imus.items()}
 
     # --- a new calibration while running --------------------------------------------------------------
-    def _reload(self, path):
-        """Loads the calibration at `path` and swaps it in between two frames; (ok, message).
+    def _reload(self, changes=None):
+        """Loads the calibration the parameters name (with `changes` applied: name -> new value) and swaps it
+        in between two frames; (ok, message).
 
         The reader thread takes the streams and corrections as one tuple per frame, so every frame is
         published whole with the old or the new calibration: none is lost or half corrected. A refused
-        file leaves the calibration in force.
+        file (or store entry) leaves the calibration in force.
         """
+        p = {**self._params(), **(changes or {})}
         with self._reload_lock:
-            if not path:
-                corrections = {}
-            else:
-                try:
-                    corrections = load_corrections(path, self.layout)
-                except (CalibrationError, CalibrationMismatch) as exc:
-                    self.get_logger().error(f"calibration {path} refused, the one in force stays: {exc}")
-                    return False, f"refused: {exc}"
-            self._build_streams(self._params(), self.qos, corrections)
-            self.calibration_status = f"{path} ({', '.join(corrections)})" if path else "none"
-            self.get_logger().info(f"calibration in force: {self.calibration_status}")
-            return True, self.calibration_status
+            try:
+                corrections, status = self._read_calibration(p["calibration_file"], p["calibration_unit"], p["store"])
+            except (CalibrationError, CalibrationMismatch) as exc:
+                self.get_logger().error(f"calibration refused, the one in force stays: {exc}")
+                return False, f"refused: {exc}"
+            self._build_streams(p, self.qos, corrections)
+            self.calibration_status = status
+            self.get_logger().info(f"calibration in force: {status}")
+            return True, status
 
     def _on_reload(self, request, response):
-        response.success, response.message = self._reload(self.get_parameter("calibration_file").value)
+        response.success, response.message = self._reload()
         return response
 
     def _on_set_parameters(self, parameters):
-        for parameter in parameters:
-            if parameter.name == "calibration_file":
-                ok, message = self._reload(parameter.value)
-                return SetParametersResult(successful=ok, reason="" if ok else message)
-        return SetParametersResult(successful=True)
+        changes = {q.name: q.value for q in parameters if q.name in ("calibration_file", "calibration_unit", "store")}
+        if not changes:
+            return SetParametersResult(successful=True)
+        ok, message = self._reload(changes)
+        return SetParametersResult(successful=ok, reason="" if ok else message)
 
     def _make_range_switch(self, p):
         if not p["range_switch_low"]:
