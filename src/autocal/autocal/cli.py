@@ -62,6 +62,17 @@ def _parser():
     val = sub.add_parser("validate", help="validate a procedure and print its planned duration")
     val.add_argument("procedure", metavar="PROCEDURE")
     val.add_argument("--params", metavar="F", help="rig parameter file whose table limits apply")
+    val.add_argument("--noise", metavar="F", help="noise.yaml for the predicted 1-sigma (default: the bridge's "
+                                                  "noise parameters)")
+
+    plan = sub.add_parser("plan", help="design the shortest procedure that reaches target 1-sigma")
+    target = plan.add_mutually_exclusive_group(required=True)
+    target.add_argument("--target", metavar="FILE", help="YAML of target 1-sigma per kind and parameter")
+    target.add_argument("--like", metavar="PROCEDURE", help="as good as this procedure in every parameter")
+    plan.add_argument("--params", metavar="F", help="rig parameter file (table limits, noise, solver options)")
+    plan.add_argument("--noise", metavar="F", help="noise.yaml (default: the bridge's noise parameters)")
+    plan.add_argument("--out", metavar="F", default="procedure.yaml", help="procedure file to write "
+                                                                         "(default: procedure.yaml)")
 
     table = sub.add_parser("table", help="manual controls of a running table node")
     tsub = table.add_subparsers(dest="table_command", required=True, metavar="ACTION")

@@ -22,7 +22,7 @@ class UserError(RuntimeError):
 
 def run(args):
     handler = {"calibrate": calibrate, "up": up, "solve": solve, "recalibrate": recalibrate, "recover": recover,
-               "validate": validate, "table": table, "live": live}[args.command]
+               "validate": validate, "plan": plan_procedure, "table": table, "live": live}[args.command]
     return handler(args)
 
 
@@ -217,7 +217,7 @@ def calibrate(args):
         finally:
             progress.finish()
         handle = None
-        return _report_run(result, rig_)
+        return _report_run(result, rig_, plan, params, params_file)
     except KeyboardInterrupt:
         if client is not None:
             _interrupt(client, handle)
@@ -254,7 +254,7 @@ def _keep_with_run(result, rig_, work):
     shutil.rmtree(work, ignore_errors=True)
 
 
-def _report_run(result, rig_):
+def _report_run(result, rig_, plan=None, params=None, params_file=None):
     from autocal_core import calibration as calibration_file
     if result.run_directory:
         print(f"run directory: {result.run_directory}")
@@ -265,8 +265,22 @@ def _report_run(result, rig_):
     print(_residual_table(cal))
     if rig_.sim and rig_.truth_file.exists():
         print(_truth_table(cal, rig_.truth_file))
+    if plan is not None:
+        _report_prediction(result, rig_, plan, params, params_file, cal)
     print(f"calibration: {result.calibration_file}")
     return 0
+
+
+def _report_prediction(result, rig_, plan, params, params_file, cal):
+    """Predicted beside achieved 1-sigma, printed and kept in the run directory (prediction.txt)."""
+    try:
+        text = _planning("comparison_text", plan, rig_.layout, params, cal, params_file)
+    except UserError as exc:   # the calibration stands; only the comparison is missing
+        print(f"autocal: no prediction: {exc}", file=sys.stderr)
+        return
+    print("predicted and achieved 1-sigma:\n" + text)
+    if result.run_directory and pathlib.Path(result.run_directory).is_dir():
+        pathlib.Path(result.run_directory, "prediction.txt").write_text(text + "\n")
 
 
 def _residual_table(cal):
@@ -366,11 +380,30 @@ def recover(args):
 def validate(args):
     params_file, params = _params(args)
     plan = _plan(pathlib.Path(args.procedure), params, params_file)
+    prediction = _planning("prediction_text", plan, _layout_path(args, params), params, getattr(args, "noise", None),
+                           params_file)
     minutes, seconds = divmod(int(round(plan.total_time)), 60)
     print(f"{args.procedure}: valid: {plan.procedure.name}, {len(plan.steps)} steps, "
           f"planned duration {minutes} min {seconds} s ({plan.total_time:.1f} s, physical minimum "
           f"{plan.physical_minimum:.1f} s), largest outer-axis wrap {plan.max_wrap:.1f} deg")
+    print(prediction)
     return 0
+
+
+def _planning(name, *args):
+    """A function of autocal.planning (procedure design), its errors as the user's."""
+    from autocal import planning
+    try:
+        return getattr(planning, name)(*args)
+    except planning.PlanningError as exc:
+        raise UserError(str(exc)) from None
+
+
+def plan_procedure(args):
+    """autocal plan: the shortest procedure that reaches the targets (autocal.planning)."""
+    params_file, params = _params(args)
+    return _planning("plan_command", args, params, params_file, _limits(params, params_file),
+                     _timing(params, params_file), _layout_path(args, params))
 
 
 # --- manual controls ----------------------------------------------------------------------------
