@@ -236,6 +236,14 @@ def _design(name, observations, options):
     return _Design(true, raw, sem, extra, extra_names, t0, flags)
 
 
+def design_matrix(name, observations, options: SolveOptions = SolveOptions()):
+    """The fit's regressors X (N x p: true values, 1, extra terms) and the sems (N x 3 or None) of a triad's
+    observations: what `solve_triad` weights and inverts, for designing a procedure (calib_sequencer.planner)."""
+    observations = list(observations)
+    d = _design(name, observations, options)
+    return np.column_stack([d.true, np.ones(len(observations)), d.extra]), d.sem, list(d.extra_names)
+
+
 def _rank(matrix):
     """Numerical rank of a design; columns scaled to unit norm, a column below 1e-9 (in g, deg/s
     or degC) counts as zero."""
