@@ -72,3 +72,73 @@ def comparison_text(plan, layout_path, params, calibration, params_file="rig fil
     from calib_sequencer import design
     predicted, _, layout = predict(plan, layout_path, params, None, params_file)
     return design.table(predicted, calibration.triads, layout)
+
+
+def _like_procedure(name, limits, timing):
+    """The plan of the --like procedure: a path, or the name of a shipped one (six_position.yaml)."""
+    from calib_sequencer.plan import check
+    from calib_sequencer.procedure import procedure_path
+    path = procedure_path(name)
+    if not pathlib.Path(path).is_file():
+        raise PlanningError(f"{name}: no such procedure file (nor a shipped procedure of that name)")
+    plan, issues = check(str(path), limits, timing)
+    if issues:
+        lines = "\n  ".join(str(issue) for issue in issues)
+        raise PlanningError(f"invalid procedure {path}:\n  {lines}")
+    return plan
+
+
+def _targets(args, layout, params, noise_file, params_file, limits, timing):
+    """(targets, latitude, heading, name, description, like plan or None) of `autocal plan`."""
+    from autocal_core.yamlfile import InputError, load_yaml
+    from calib_sequencer import planner
+    if args.like:
+        like = _like_procedure(args.like, limits, timing)
+        predicted, _, _ = predict(like, layout.path, params, noise_file, params_file)
+        proc = like.procedure
+        return (planner.targets_like(predicted, layout), proc.latitude, proc.heading, f"planned_{proc.name}",
+                f"as good as {proc.name} in every parameter", like)
+    try:
+        data = load_yaml(pathlib.Path(args.target), "target file")
+    except InputError as exc:
+        raise PlanningError(str(exc)) from None
+    try:
+        targets = planner.targets_from_mapping(data, layout, args.target)
+    except planner.PlanError as exc:
+        raise PlanningError(str(exc)) from None
+    name = data.get("name") if isinstance(data.get("name"), str) and data.get("name") else "planned"
+    return (targets, data.get("latitude"), data.get("heading"), name,
+            data.get("description") or f"the targets of {args.target}", None)
+
+
+def plan_command(args, params, params_file, limits, timing, layout_path):
+    """autocal plan: writes the shortest procedure found that reaches the targets, and says how it compares."""
+    from calib_sequencer import design, planner
+    from calib_sequencer.procedure import parse
+    layout, noise = noise_figures(layout_path, params, args.noise, params_file)
+    targets, latitude, heading, name, description, like = _targets(args, layout, params, args.noise, params_file,
+                                                                   limits, timing)
+    # The options of the run the procedure is for (earth_rate: ignore when it gives a latitude).
+    probe = parse(f"name: {name}\ntime_limit: 1\n" + (f"latitude: {latitude}\n" if latitude is not None else "")
+                  + "steps: [{command: HOME}]\n", limits=limits)
+    options = solve_options(probe, params)
+    try:
+        result = planner.plan_procedure(targets, layout, noise, limits, timing, options, latitude, heading, name,
+                                        description)
+    except planner.PlanError as exc:
+        raise PlanningError(f"no procedure planned: {exc}") from None
+    out = pathlib.Path(args.out)
+    try:
+        out.write_text(result.text)
+    except OSError as exc:
+        raise PlanningError(f"{out}: cannot write the procedure ({exc.strerror})") from None
+    plan = result.plan
+    windows = sum(1 for p in plan.steps if p.kind)
+    line = (f"{out}: {name}, {len(plan.steps)} steps ({windows} windows), physical duration "
+            f"{plan.physical_minimum:.1f} s")
+    if like is not None:
+        line += (f"; {like.procedure.name}: {like.physical_minimum:.1f} s, ratio "
+                 f"{plan.physical_minimum / like.physical_minimum:.3f}")
+    print(line)
+    print(design.text(result.predicted, noise, layout))
+    return 0
