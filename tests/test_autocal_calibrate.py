@@ -87,6 +87,12 @@ def test_calibrate_sim_short_procedure_leaves_a_complete_run_directory(command, 
         np.testing.assert_allclose(triad.matrix[:, :3], np.array(truth["triads"][name]["matrix"])[:, :3],
                                    atol=0.02, err_msg=name)
     assert "calibration: " in text
+    # Predicted beside achieved 1-sigma (docs/planning.md), every parameter of every triad, also in the run directory.
+    assert "predicted and achieved 1-sigma:" in text
+    rows = [l.split() for l in (run / "prediction.txt").read_text().splitlines()[1:]]
+    assert {r[0] for r in rows} == SCC4_TRIADS and len(rows) == 12 * len(SCC4_TRIADS)
+    ratios = [float(r[-1]) for r in rows]
+    assert 0.5 < float(np.median(ratios)) < 2.0, ratios
     assert processes_mentioning(scratch_directory(text)) == [], "nodes of the graph outlived the command"
     # The scratch directory is gone; the node logs went with the run.
     assert not pathlib.Path(scratch_directory(text)).exists()

@@ -211,27 +211,35 @@ class _Kind:
         load = self.load(chosen, base)
         if not math.isfinite(load):
             return None
-        t0 = base * max(1.0, load)
         hi = np.full(n, np.inf) if upper is None else np.asarray(upper, dtype=float)
         if np.any(hi < MIN_WINDOW_S):
             return None
-        t0 = np.minimum(t0, hi)
+        t0 = np.minimum(base * max(1.0, load), hi)
+        # A feasible start: stretch the windows not at their bound until every target holds.
+        for _ in range(100):
+            load = self.load(chosen, t0)
+            if load <= 1.0:
+                break
+            free = t0 < hi - 1e-9
+            if not free.any():
+                return None
+            t0 = np.where(free, np.minimum(t0 * load * 1.0001, hi), t0)
+        else:
+            return None
+        x = self.rows[list(chosen)]
+        unit = float(np.mean(t0))        # the solver works on t / unit: well scaled whatever the targets
 
-        def constraints(t):
-            x = self.rows[list(chosen)]
-            info = (x * (t * self.rate)[:, None]).T @ x
+        def constraints(u):
+            info = (x * (u * unit * self.rate)[:, None]).T @ x
             cov = np.linalg.inv(info)
             return np.array([1.0 - cov[c, c] * ratio for _, c, ratio in self.hardest])
 
-        result = minimize(lambda t: float(np.sum(t)), t0, jac=lambda t: np.ones_like(t), method="SLSQP",
-                          bounds=[(MIN_WINDOW_S, h if np.isfinite(h) else None) for h in hi],
-                          constraints=[{"type": "ineq", "fun": constraints}], options={"maxiter": 200, "ftol": 1e-6})
-        t = result.x if result.success else t0
-        if self.load(chosen, t) > 1.0 + 1e-6:
-            scale = self.load(chosen, t)
-            t = np.minimum(t * scale, hi)
-            if self.load(chosen, t) > 1.0 + 1e-6:
-                return None
+        result = minimize(lambda u: float(np.sum(u)), t0 / unit, jac=lambda u: np.ones_like(u), method="SLSQP",
+                          bounds=[(MIN_WINDOW_S / unit, h / unit if np.isfinite(h) else None) for h in hi],
+                          constraints=[{"type": "ineq", "fun": constraints}], options={"maxiter": 300, "ftol": 1e-9})
+        t = result.x * unit
+        if not result.success or self.load(chosen, t) > 1.0 + 1e-6 or np.sum(t) > np.sum(t0):
+            t = t0
         return t
 
 
@@ -309,9 +317,27 @@ def _gyro_groups(selection, pose):
     for angle, items in groups:
         plus = sorted((s for s in items if s[0].rate > 0), key=lambda s: -abs(s[0].rate))
         minus = sorted((s for s in items if s[0].rate < 0), key=lambda s: -abs(s[0].rate))
-        alternating = [s for pair in itertools.zip_longest(plus, minus) for s in pair if s is not None]
-        out.append((angle, alternating))
+        out.append((angle, plus, minus))
     return out
+
+
+def _outer_sequence(items, wrap, limits, timing):
+    """Rotations about the outer axis in an order that turns towards home whenever one still can, and the
+    largest |wrap| (deg) it reaches from `wrap`."""
+    out, left, peak = [], list(items), abs(wrap)
+    while left:
+        towards = [s for s in left if s[0].rate * wrap <= 0] or left
+        pick = max(towards, key=lambda s: abs(s[0].rate) * s[1])
+        left.remove(pick)
+        out.append(pick)
+        hold = timing.rate_settle_time + pick[1] + timing.stop_latency + timing.table_rotate_slack
+        wrap += limits.rotation_travel(pick[0].rate, hold)
+        peak = max(peak, abs(wrap))
+    return out, peak
+
+
+def _alternate(first, second):
+    return [s for pair in itertools.zip_longest(first, second) for s in pair if s is not None]
 
 
 def build_steps(accel, gyro, limits, timing, gyro_first, latitude=None, heading=None, mount=None, searching=False):
@@ -326,11 +352,18 @@ def build_steps(accel, gyro, limits, timing, gyro_first, latitude=None, heading=
         return plan_module.make_plan(proc, limits, timing, mount=mount).steps[-1].pose_after
 
     def add_gyro():
-        for angle, items in _gyro_groups(gyro, pose_now()):
+        for angle, plus, minus in _gyro_groups(gyro, pose_now()):
+            outer = min(max(pose_now()[1], limits.outer_min), limits.outer_max)
+            if angle is None:
+                items = _alternate(plus, minus)
+            else:
+                items, peak = _outer_sequence(plus + minus, outer, limits, timing)
+                if peak > limits.cable_wrap - 5.0:      # from here the cable would not do: start from home
+                    outer = 0.0
+                    items, _ = _outer_sequence(plus + minus, outer, limits, timing)
             for k, (cand, t) in enumerate(items):
                 step = {"command": "ROTATE"}
                 if k == 0 and angle is not None:
-                    outer = min(max(pose_now()[1], limits.outer_min), limits.outer_max)
                     step.update({"pos_ia": _fmt(angle), "pos_oa": _fmt(round(outer, 3))})
                 step["speed_ia" if cand.axis == "inner" else "speed_oa"] = _fmt(cand.rate)
                 step.update({"time": _fmt(t), "note": cand.label})
@@ -462,7 +495,8 @@ class _Search:
 
 def _starts(kinds):
     """Start designs of the exchange, per kind: the six faces and the two tetrahedra of cube corners (accel);
-    +-z, +-x, +-y at the top rate (gyro). A single exchange cannot turn six faces into a tetrahedron."""
+    +-z, +-x, +-y at the top rate, and every rate about +-x, +-y, +-z (gyro; for targets that need more scale
+    information than the cable lets one rotation give). A single exchange cannot turn six faces into a tetrahedron."""
     starts = {}
     if "accel" in kinds:
         refs = [np.array(c.reference) for c in kinds["accel"].candidates]
@@ -472,8 +506,10 @@ def _starts(kinds):
         starts["accel"] = [s for s in starts["accel"] if len(s) >= 4]
     if "gyro" in kinds:
         top = max(abs(c.rate) for c in kinds["gyro"].candidates)
-        starts["gyro"] = [{k for k, c in enumerate(kinds["gyro"].candidates)
-                           if abs(c.rate) == top and (c.axis == "inner" or c.inner in (0.0, 90.0))}]
+        cands = kinds["gyro"].candidates
+        starts["gyro"] = [{k for k, c in enumerate(cands) if abs(c.rate) == top and (c.axis == "inner" or c.inner in
+                                                                                    (0.0, 90.0))},
+                          {k for k, c in enumerate(cands) if c.axis == "inner" or c.inner in (0.0, 90.0, 180.0, -90.0)}]
     return starts
 
 
