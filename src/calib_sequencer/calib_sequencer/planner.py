@@ -193,6 +193,8 @@ class _Kind:
         """max over checks of sigma^2 / target^2 for windows `times` (s) of the chosen candidates (inf: singular)."""
         x = self.rows[list(chosen)]
         w = np.asarray(times, dtype=float) * self.rate   # internal samples: information per unit rms^2
+        if not np.all(np.isfinite(w)) or np.any(w <= 0):
+            return math.inf
         info = (x * w[:, None]).T @ x
         try:
             cov = np.linalg.inv(info)
