@@ -44,7 +44,7 @@ def main():
         options = planning.solve_options(like.procedure, params)
         start = time.monotonic()
         result = planner.plan_procedure(targets, layout, noise, limits, timing, options, like.procedure.latitude,
-                                        like.procedure.heading, f"planned_{like.procedure.name}")
+                                        like.procedure.heading, f"planned_{like.procedure.name}", like=like)
         wall = time.monotonic() - start
         path = out / f"planned_{like.procedure.name}.yaml"
         path.write_text(result.text)

@@ -124,7 +124,7 @@ def plan_command(args, params, params_file, limits, timing, layout_path):
     options = solve_options(probe, params)
     try:
         result = planner.plan_procedure(targets, layout, noise, limits, timing, options, latitude, heading, name,
-                                        description)
+                                        description, like=like)
     except planner.PlanError as exc:
         raise PlanningError(f"no procedure planned: {exc}") from None
     out = pathlib.Path(args.out)

@@ -232,8 +232,11 @@ class _Kind:
         unit = float(np.mean(t0))        # the solver works on t / unit: well scaled whatever the targets
 
         def constraints(u):
-            info = (x * (u * unit * self.rate)[:, None]).T @ x
-            cov = np.linalg.inv(info)
+            info = (x * (np.maximum(u, 0.0) * unit * self.rate)[:, None]).T @ x
+            try:
+                cov = np.linalg.inv(info)
+            except np.linalg.LinAlgError:     # a trial step of the solver that loses a direction: infeasible
+                return np.full(len(self.hardest), -1e6)
             return np.array([1.0 - cov[c, c] * ratio for _, c, ratio in self.hardest])
 
         result = minimize(lambda u: float(np.sum(u)), t0 / unit, jac=lambda u: np.ones_like(u), method="SLSQP",
@@ -515,9 +518,39 @@ def _starts(kinds):
     return starts
 
 
+def _starts_like(plan, kinds):
+    """A start per kind from a procedure's own windows, where they are candidates (the --like procedure's design)."""
+    out = {}
+    for kind, found in kinds.items():
+        chosen = set()
+        for ps in plan.steps:
+            if ps.kind != kind:
+                continue
+            step = ps.step
+            for k, c in enumerate(found.candidates):
+                if kind == "accel":
+                    hit = np.allclose(plan_module.static_reference(*ps.window_pose), c.reference, atol=1e-3)
+                elif step.speed_ia and not step.speed_oa:
+                    hit = c.axis == "inner" and c.rate == step.speed_ia
+                elif step.speed_oa and not step.speed_ia:
+                    inner = ((ps.window_pose[0] + 180.0) % 360.0) - 180.0
+                    hit = (c.axis == "outer" and c.rate == step.speed_oa
+                           and abs(((c.inner - inner + 180.0) % 360.0) - 180.0) < 1e-6)
+                else:
+                    hit = False
+                if hit:
+                    chosen.add(k)
+                    break
+        if chosen:
+            out[kind] = chosen
+    return out
+
+
 def plan_procedure(targets, layout, noise, limits, timing=plan_module.Timing(), options=SolveOptions(),
-                   latitude=None, heading=None, name="planned", description="", mount=None, log=None):
-    """The shortest procedure found that reaches every target sigma; PlanError when none does."""
+                   latitude=None, heading=None, name="planned", description="", mount=None, log=None, like=None):
+    """The shortest procedure found that reaches every target sigma; PlanError when none does.
+
+    like: the plan of a procedure whose own windows are one more start of the exchange."""
     kinds = {}
     for kind, cands in (("accel", accel_candidates(limits, mount)), ("gyro", gyro_candidates(limits, mount=mount))):
         if any(layout.triads[n].kind == kind for n in targets):
@@ -526,7 +559,10 @@ def plan_procedure(targets, layout, noise, limits, timing=plan_module.Timing(), 
         raise PlanError("no targets for any triad of the layout")
     search = _Search(kinds, limits, timing, latitude, heading, mount)
     found = {}
-    for kind, starts in _starts(kinds).items():
+    starts = _starts(kinds)
+    for kind, start in (_starts_like(like, kinds) if like is not None else {}).items():
+        starts[kind].append(start)
+    for kind, starts in starts.items():
         found[kind] = []
         for start in starts:
             chosen, value = search.improve({kind: start}, kind)
