@@ -29,7 +29,7 @@ exec 9>"$stamps/lock"
 flock 9
 
 # --- Debian packages -------------------------------------------------------
-apt_packages=(libcmocka-dev gcc-arm-linux-gnueabihf libc6-dev-armhf-cross cmake ninja-build valgrind)
+apt_packages=(libcmocka-dev gcc-arm-linux-gnueabihf libc6-dev-armhf-cross cmake ninja-build valgrind chromium)
 missing=()
 for p in "${apt_packages[@]}"; do
     dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q 'install ok installed' || missing+=("$p")

@@ -5,7 +5,7 @@ import os
 import signal
 import sys
 
-from autocal import commands
+from autocal import commands, console
 
 # The solver's methods (calib_solver.estimator.METHODS), named here so --help needs no numpy.
 METHOD_CHOICES = ("sensor_model", "correction")
@@ -76,6 +76,8 @@ def _parser():
     rotate.add_argument("--time", type=float, default=0.0, metavar="T", help="s (default: until Ctrl-C)")
     tsub.add_parser("stop", help="stop every axis at once")
     tsub.add_parser("state", help="print the table's state")
+
+    console.add_parser(sub)
 
     live = sub.add_parser("live", help="live view of the sensor fields marked show")
     live.add_argument("--layout", metavar="F", help="layout file (default: the installed scc4 layout)")

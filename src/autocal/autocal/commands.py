@@ -22,8 +22,13 @@ class UserError(RuntimeError):
 
 def run(args):
     handler = {"calibrate": calibrate, "up": up, "solve": solve, "recalibrate": recalibrate, "recover": recover,
-               "validate": validate, "table": table, "live": live}[args.command]
+               "validate": validate, "table": table, "live": live, "console": _console}[args.command]
     return handler(args)
+
+
+def _console(args):
+    from autocal import console
+    return console.run(args)
 
 
 # --- configuration ------------------------------------------------------------------------------

@@ -1,0 +1,302 @@
+"""The operator_console node: listens to the rig, calls the table and the sequencer, serves the page (server.py)."""
+
+import os
+import pathlib
+import threading
+import time
+
+import rclpy
+from action_msgs.msg import GoalStatus
+from ament_index_python.packages import get_package_share_directory
+from autocal_core.layout import LayoutError, default_layout_file, load_layout
+from calib_interfaces.action import Home, MoveTo, Rotate, RunProcedure
+from calib_interfaces.msg import RawFrame, TableState
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.srv import GetParameters
+from rclpy.action import ActionClient
+from rclpy.node import Node
+from rclpy.parameter import parameter_value_to_python
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rotary_table.limits import PARAMETER_OF
+from std_srvs.srv import Trigger
+
+from operator_console import access, manual, runs
+from operator_console.manual import ApiError
+from operator_console.server import ConsoleServer
+from operator_console.state import ConsoleState
+
+ANSWER_TIMEOUT_S = 5.0       # a goal's acceptance, the stop service's answer
+STATUS = {GoalStatus.STATUS_SUCCEEDED: "succeeded", GoalStatus.STATUS_CANCELED: "canceled",
+          GoalStatus.STATUS_ABORTED: "aborted"}
+
+
+def _wait(future, timeout):
+    """Waits (off the executor's thread) for an rclpy future; False on time-out."""
+    done = threading.Event()
+    future.add_done_callback(lambda _: done.set())
+    return done.wait(timeout)
+
+
+class ConsoleNode(Node):
+    """One more node of the rig's graph; every page action goes through here."""
+
+    def __init__(self):
+        super().__init__("operator_console")
+        p = {name: self.declare_parameter(name, default).value for name, default in (
+            ("bind", "127.0.0.1"), ("http_port", 8080), ("output_root", "runs"), ("layout_file", ""),
+            ("unit_name", "unit"), ("url_file", ""), ("token_file", ""), ("push_rate_hz", 20.0))}
+        if not 0 <= p["http_port"] <= 65535:
+            raise ValueError(f"http_port = {p['http_port']} (allowed: 0..65535, 0: any free port)")
+        if not 1.0 <= p["push_rate_hz"] <= 100.0:
+            raise ValueError(f"push_rate_hz = {p['push_rate_hz']} (allowed: 1..100)")
+        self.output_root = pathlib.Path(p["output_root"]).resolve()
+        self.unit_name = p["unit_name"]
+        layout_path = pathlib.Path(p["layout_file"]) if p["layout_file"] else default_layout_file()
+        try:
+            layout = load_layout(layout_path)
+        except (LayoutError, OSError) as exc:
+            raise ValueError(f"layout_file: {exc}") from None
+        logged = [f for f in layout.fields if f.log]
+        self.state = ConsoleState([f.name for f in logged if f.show and f.kind != "temp"],
+                                  [f.name for f in logged if f.kind == "temp"])
+        self.control = access.Control()
+        share = pathlib.Path(get_package_share_directory("operator_console"))
+        self.api_doc = share / "console.md"
+        self._lock = threading.Lock()
+        self._run = None             # (goal handle, started monotonic) of the console's own run
+        self._run_started = None
+
+        self.stop_client = self.create_client(Trigger, "table/stop")
+        self.actions = {"home": ActionClient(self, Home, "table/home"),
+                        "move_to": ActionClient(self, MoveTo, "table/move_to"),
+                        "rotate": ActionClient(self, Rotate, "table/rotate"),
+                        "run_procedure": ActionClient(self, RunProcedure, "calibration/run_procedure")}
+        self.params_client = self.create_client(GetParameters, "/rotary_table/get_parameters")
+        self._limits_pending = False
+        self.create_subscription(TableState, "table/state", self.state.on_table, 10)
+        # Best effort: a slow console never holds the bridge's publisher back.
+        self.create_subscription(RawFrame, "imu/raw_frame", self._on_frame,
+                                 QoSProfile(depth=200, reliability=ReliabilityPolicy.BEST_EFFORT))
+        self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 20)
+        self.create_timer(2.0, self._ask_limits)
+
+        token = None
+        if not access.is_loopback(p["bind"]):
+            token_file = pathlib.Path(p["token_file"]) if p["token_file"] else self.output_root / "console-token"
+            if token_file.is_file():
+                token = access.read_token(token_file)
+            else:
+                token = access.make_token(token_file)
+                self.get_logger().info(f"console token (also in {token_file}): {token}")
+        self.server = ConsoleServer(self, p["bind"], p["http_port"], token, p["push_rate_hz"])
+        url = self.server.start()
+        if p["url_file"]:
+            tmp = pathlib.Path(p["url_file"] + ".tmp")
+            tmp.write_text(url + "\n")
+            os.replace(tmp, p["url_file"])
+        self.get_logger().info(f"operator console at {url}")
+
+    # ---- subscriptions --------------------------------------------------------------------------
+
+    def _on_frame(self, msg):
+        self.state.on_frame(msg.field_names, msg.values, msg.lost_frames)
+
+    def _on_diagnostics(self, msg):
+        self.state.on_diagnostics([(s.name, s.level[0] if isinstance(s.level, bytes) else s.level, s.message,
+                                    {kv.key: kv.value for kv in s.values}) for s in msg.status])
+
+    def _ask_limits(self):
+        """The table node's own limits (its parameters), asked until it answers, then now and then again."""
+        if self._limits_pending or not self.params_client.service_is_ready():
+            return
+        self._limits_pending = True
+        names = list(PARAMETER_OF.values())
+        future = self.params_client.call_async(GetParameters.Request(names=names))
+
+        def done(f):
+            self._limits_pending = False
+            try:
+                values = {n: parameter_value_to_python(v) for n, v in zip(names, f.result().values)}
+                from calib_sequencer.procedure import table_limits
+                self.state.set_limits(table_limits({}, values))
+            except Exception as exc:  # noqa: BLE001 - keep the last limits, say why
+                self.get_logger().warning(f"table limits not read: {exc}")
+        future.add_done_callback(done)
+
+    def log_error(self, text):
+        self.get_logger().error(text)
+
+    # ---- the table ------------------------------------------------------------------------------
+
+    def stop(self):
+        """table/stop (AB on the wire): any page, any time."""
+        if not self.stop_client.service_is_ready() and not self.stop_client.wait_for_service(timeout_sec=1.0):
+            raise ApiError(503, "no_table", "no table/stop service: is the rotary_table node running?")
+        future = self.stop_client.call_async(Trigger.Request())
+        if not _wait(future, ANSWER_TIMEOUT_S):
+            raise ApiError(504, "no_answer", f"table/stop did not answer within {ANSWER_TIMEOUT_S:g} s")
+        answer = future.result()
+        return {"success": bool(answer.success), "message": answer.message}
+
+    def _no_run(self):
+        with self._lock:
+            if self._run is not None:
+                raise ApiError(409, "run_active", "a run is in progress: cancel it first (or STOP)")
+
+    def _send(self, name, goal, feedback=None):
+        client = self.actions[name]
+        if not client.server_is_ready() and not client.wait_for_server(timeout_sec=1.0):
+            server = "calibration/run_procedure" if name == "run_procedure" else f"table/{name}"
+            raise ApiError(503, "no_server", f"no action server {server}: is its node running?")
+        if hasattr(goal, "client"):
+            goal.client = self.get_fully_qualified_name()   # the table stops the goal should this node die
+        future = client.send_goal_async(goal, feedback_callback=feedback)
+        if not _wait(future, ANSWER_TIMEOUT_S):
+            raise ApiError(504, "no_answer", f"{name}: the goal was not answered within {ANSWER_TIMEOUT_S:g} s")
+        handle = future.result()
+        if not handle.accepted:
+            raise ApiError(409, "rejected", f"{name}: the goal was rejected")
+        return handle
+
+    def _manual(self, name, goal, what):
+        self._no_run()
+        handle = self._send(name, goal)
+        self.state.set_last_goal({"goal": name, "what": what, "status": "running", "message": ""})
+
+        def done(f):
+            result = f.result()
+            self.state.set_last_goal({"goal": name, "what": what, "status": STATUS.get(result.status, "ended"),
+                                      "message": result.result.message})
+        handle.get_result_async().add_done_callback(done)
+        return {"accepted": True, "goal": name, "what": what}
+
+    def home(self, body):
+        manual.check_home(body)
+        return self._manual("home", Home.Goal(), "home")
+
+    def move(self, body):
+        ia, oa, speed = manual.check_move(body, self.state.limits)
+        return self._manual("move_to", MoveTo.Goal(inner_angle=ia, outer_angle=oa, speed=speed),
+                            f"move to IA {ia:g} deg, OA {oa:g} deg" + (f" at {speed:g} deg/s" if speed else ""))
+
+    def rotate(self, body):
+        table = self.state.table_snapshot()
+        ria, roa, duration = manual.check_rotate(body, self.state.limits, table and table["outer_wrap"])
+        return self._manual("rotate", Rotate.Goal(inner_rate=ria, outer_rate=roa, duration=duration),
+                            f"rotate IA {ria:g} deg/s, OA {roa:g} deg/s for "
+                            + (f"{duration:g} s" if duration else "until stopped"))
+
+    # ---- procedures and runs --------------------------------------------------------------------
+
+    def procedures(self):
+        return {"procedures": runs.procedures(self.output_root), "output_root": str(self.output_root)}
+
+    def _limits(self):
+        if self.state.limits is None:
+            raise ApiError(503, "no_limits", "the table node's limits are not known yet (is rotary_table running?)")
+        return self.state.limits
+
+    def validate(self, body):
+        from calib_sequencer.plan import Timing
+        path = runs.resolve((body or {}).get("procedure"), self.output_root)
+        return dict(runs.validate(path, self._limits(), Timing()), procedure=body["procedure"])
+
+    def start_run(self, body):
+        from calib_sequencer.plan import Timing
+        procedure_id = (body or {}).get("procedure")
+        path = runs.resolve(procedure_id, self.output_root)
+        checked = runs.validate(path, self._limits(), Timing())
+        if not checked["valid"]:
+            raise ApiError(422, "invalid_procedure", "; ".join(checked["errors"]), errors=checked["errors"])
+        self._no_run()
+        self.output_root.mkdir(parents=True, exist_ok=True)
+        run = {"status": "starting", "procedure": procedure_id, "name": checked["name"], "step": 0,
+               "count": checked["steps"], "command": "", "state": "", "elapsed": 0.0,
+               "remaining": checked["planned_s"], "live": {}, "message": "", "run_directory": None,
+               "report": None, "residuals": None, "parameters": None}
+        self.state.set_run(run)
+        goal = RunProcedure.Goal(procedure_file=str(path), output_root=str(self.output_root), unit_name=self.unit_name)
+        with self._lock:
+            self._run_started = time.time()
+        try:
+            handle = self._send("run_procedure", goal, self._on_run_feedback)
+        except ApiError as exc:
+            self.state.update_run(status="failed", message=exc.detail)
+            raise
+        with self._lock:
+            self._run = handle
+        self.state.update_run(status="running")
+        handle.get_result_async().add_done_callback(self._on_run_result)
+        return {"accepted": True, "procedure": procedure_id, "steps": checked["steps"],
+                "planned_s": checked["planned_s"]}
+
+    def _on_run_feedback(self, message):
+        f = message.feedback
+        self.state.update_run(step=int(f.step_index), count=int(f.step_count), command=f.command, state=f.state,
+                              elapsed=round(f.elapsed, 1), remaining=round(f.remaining, 1),
+                              live={n: round(v, 6) for n, v in zip(f.live_names, f.live_average)})
+
+    def _on_run_result(self, future):
+        response = future.result()
+        result = response.result
+        changes = {"status": "succeeded" if response.status == GoalStatus.STATUS_SUCCEEDED and result.success
+                   else STATUS.get(response.status, "failed") if response.status != GoalStatus.STATUS_SUCCEEDED
+                   else "failed", "message": result.message, "residuals": runs.residuals(result.residuals)}
+        if result.run_directory:
+            run_dir = pathlib.Path(result.run_directory)
+            changes["run_directory"] = run_dir.name
+            if (run_dir / runs.REPORT_NAME).is_file():
+                changes["report"] = f"/runs/{run_dir.name}/{runs.REPORT_NAME}"
+        if result.calibration_file:
+            try:
+                changes["parameters"] = runs.parameters(result.calibration_file)
+            except Exception as exc:  # noqa: BLE001 - the residuals still show
+                self.get_logger().warning(f"parameters of {result.calibration_file} not read: {exc}")
+        self.state.update_run(**changes)
+        with self._lock:
+            self._run = None
+
+    def cancel_run(self, body):
+        """Stops the table first (AB), then cancels the run, which closes its recording."""
+        with self._lock:
+            handle = self._run
+        if handle is None:
+            raise ApiError(404, "no_run", "no run of this console is in progress")
+        answer = self.stop()
+        handle.cancel_goal_async()
+        self.state.update_run(status="canceling")
+        return {"canceling": True, "stop": answer}
+
+    def history(self):
+        current = None
+        with self._lock:
+            started = self._run_started if self._run is not None else None
+        if started is not None:  # the newest run directory made since this run started is the running one
+            made = [p for p in self.output_root.glob("*") if runs.is_run_directory(p)
+                    and p.stat().st_mtime >= started - 1.0]
+            current = max(made, key=lambda p: p.name) if made else None
+        return {"runs": runs.history(self.output_root, current), "output_root": str(self.output_root)}
+
+    def destroy_node(self):
+        self.server.stop_server()
+        return super().destroy_node()
+
+
+def main(args=None):
+    rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.ALL)
+    try:
+        node = ConsoleNode()
+    except (ValueError, OSError, RuntimeError, rclpy.exceptions.InvalidParameterValueException,
+            rclpy.exceptions.InvalidParameterTypeException) as exc:
+        rclpy.logging.get_logger("operator_console").fatal(f"cannot start: {exc}")
+        rclpy.try_shutdown()
+        raise SystemExit(2) from None
+    executor = rclpy.executors.MultiThreadedExecutor(num_threads=2)
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
