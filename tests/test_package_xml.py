@@ -38,6 +38,7 @@ PYTHON_KEYS = {
     "rosbags": "python3-rosbags-pip",
     "zstandard": "python3-zstandard",
     "lz4": "python3-lz4",
+    "aiohttp": "python3-aiohttp-pip",
 }
 # ROS packages whose Python module has the package's name (interface packages: every *_msgs,
 # *_srvs, *_interfaces module). The project's own packages are added from src/.

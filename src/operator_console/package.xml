@@ -16,13 +16,11 @@
   <exec_depend>action_msgs</exec_depend>
   <exec_depend>calib_interfaces</exec_depend>
   <exec_depend>calib_sequencer</exec_depend>
-  <exec_depend>calib_solver</exec_depend>
   <exec_depend>rotary_table</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-aiohttp-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
-  <test_depend>python3-playwright-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
