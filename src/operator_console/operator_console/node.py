@@ -21,6 +21,7 @@ from rotary_table.limits import PARAMETER_OF
 from std_srvs.srv import Trigger
 
 from operator_console import access, manual, runs
+from operator_console.frames import FrameReader
 from operator_console.manual import ApiError
 from operator_console.server import ConsoleServer
 from operator_console.state import ConsoleState
@@ -75,8 +76,10 @@ class ConsoleNode(Node):
         self._limits_pending = False
         self.create_subscription(TableState, "table/state", self.state.on_table, 10)
         # Best effort: a slow console never holds the bridge's publisher back.
+        # Its bytes (raw): unpacked in place by FrameReader, the frames' rate costs no message objects.
+        self.frame_reader = FrameReader()
         self.create_subscription(RawFrame, "imu/raw_frame", self._on_frame,
-                                 QoSProfile(depth=200, reliability=ReliabilityPolicy.BEST_EFFORT))
+                                 QoSProfile(depth=200, reliability=ReliabilityPolicy.BEST_EFFORT), raw=True)
         self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 20)
         self.create_timer(2.0, self._ask_limits)
 
@@ -98,8 +101,8 @@ class ConsoleNode(Node):
 
     # ---- subscriptions --------------------------------------------------------------------------
 
-    def _on_frame(self, msg):
-        self.state.on_frame(msg.field_names, msg.values, msg.lost_frames)
+    def _on_frame(self, data):
+        self.state.on_frame(*self.frame_reader.read(data))
 
     def _on_diagnostics(self, msg):
         self.state.on_diagnostics([(s.name, s.level[0] if isinstance(s.level, bytes) else s.level, s.message,
@@ -128,15 +131,22 @@ class ConsoleNode(Node):
 
     # ---- the table ------------------------------------------------------------------------------
 
-    def stop(self):
-        """table/stop (AB on the wire): any page, any time."""
-        if not self.stop_client.service_is_ready() and not self.stop_client.wait_for_service(timeout_sec=1.0):
+    def stop_async(self):
+        """table/stop (AB on the wire): any page, any time; the request leaves at once, the answer is the future's."""
+        if not self.stop_client.service_is_ready():   # no waiting here: this runs on the server's event loop
             raise ApiError(503, "no_table", "no table/stop service: is the rotary_table node running?")
-        future = self.stop_client.call_async(Trigger.Request())
-        if not _wait(future, ANSWER_TIMEOUT_S):
-            raise ApiError(504, "no_answer", f"table/stop did not answer within {ANSWER_TIMEOUT_S:g} s")
+        return self.stop_client.call_async(Trigger.Request())
+
+    @staticmethod
+    def stop_answer(future):
         answer = future.result()
         return {"success": bool(answer.success), "message": answer.message}
+
+    def stop(self):
+        future = self.stop_async()
+        if not _wait(future, ANSWER_TIMEOUT_S):
+            raise ApiError(504, "no_answer", f"table/stop did not answer within {ANSWER_TIMEOUT_S:g} s")
+        return self.stop_answer(future)
 
     def _no_run(self):
         with self._lock:
@@ -291,7 +301,9 @@ def main(args=None):
         rclpy.logging.get_logger("operator_console").fatal(f"cannot start: {exc}")
         rclpy.try_shutdown()
         raise SystemExit(2) from None
-    executor = rclpy.executors.MultiThreadedExecutor(num_threads=2)
+    # One thread: no callback here blocks (the server's threads wait on futures this thread completes),
+    # and the single-threaded executor costs the least per frame.
+    executor = rclpy.executors.SingleThreadedExecutor()
     executor.add_node(node)
     try:
         executor.spin()

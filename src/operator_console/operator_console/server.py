@@ -39,7 +39,7 @@ class ConsoleServer:
     """Routes to a backend (the node) that does the ROS side; blocking backend calls run off the event loop.
 
     backend: state (ConsoleState), control (access.Control), output_root, api_doc (path or None), and
-    stop(), home(), move(body), rotate(body), procedures(), validate(body), start_run(body), cancel_run(),
+    stop_async(), stop_answer(future), stop(), home(), move(body), rotate(body), procedures(), validate(body), start_run(body), cancel_run(),
     each returning JSON data or raising ApiError.
     """
 
@@ -132,10 +132,19 @@ class ConsoleServer:
         return _json(state)
 
     async def stop(self, request):
+        """Anyone may STOP, control or not. The request is sent from here at once (no worker thread in
+        between: this is the latency that matters); the answer arrives through the node's executor."""
         await _body(request)
-        # Anyone may STOP, control or not; the service call blocks a worker thread, not the loop.
-        answer = await asyncio.get_running_loop().run_in_executor(None, self.backend.stop)
-        return _json(answer)
+        loop = asyncio.get_running_loop()
+        future = self.backend.stop_async()
+        answered = loop.create_future()
+        future.add_done_callback(lambda _: loop.call_soon_threadsafe(
+            lambda: answered.done() or answered.set_result(None)))
+        try:
+            await asyncio.wait_for(answered, 5.0)
+        except asyncio.TimeoutError:
+            raise ApiError(504, "no_answer", "table/stop did not answer within 5 s") from None
+        return _json(self.backend.stop_answer(future))
 
     def call(self, name, needs_control=True):
         async def handler(request):

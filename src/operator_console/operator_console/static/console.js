@@ -54,8 +54,10 @@ async function stop() {
   const answer = await api("POST", "/api/stop");
   say("manual-message", answer.ok ? `STOP: ${answer.data.message || "stopped"}` : errorText(answer), answer.ok);
 }
-$("stop").addEventListener("click", stop);
-document.addEventListener("keydown", (e) => { if (e.key === "Escape") { e.preventDefault(); stop(); } });
+// The moment of the click or key press (epoch ms), for the STOP latency benchmark.
+const stamp = (e) => { consoleStats.lastStop = performance.timeOrigin + e.timeStamp; };
+$("stop").addEventListener("click", (e) => { stamp(e); stop(); });
+document.addEventListener("keydown", (e) => { if (e.key === "Escape") { stamp(e); e.preventDefault(); stop(); } });
 
 // ---- manual controls ------------------------------------------------------------------------------
 function number(id) { return Number($(id).value); }
