@@ -26,8 +26,6 @@ MOTION = re.compile(r"^\d*(PA|PR|MV|OR)")
 # temporary directories are pruned): look at them.
 SHOTS = pathlib.Path(__file__).resolve().parents[1] / "build" / "test-output" / "operator_console"
 
-pytestmark = pytest.mark.skipif(not shutil.which(CHROMIUM), reason="needs Debian's chromium (tools/bootstrap.sh)")
-
 
 def request(url, method="GET", body=None, headers=None):
     """(status, JSON answer) of one call of the console's API."""
@@ -75,7 +73,7 @@ class ConsoleRig:
         self.console = self.start("operator_console", "-p", "http_port:=0", "-p", f"output_root:={self.runs}",
                                   "-p", f"layout_file:={LAYOUT}", "-p", f"url_file:={url_file}", *params)
         wait_for(url_file.exists, 30, message="the console's URL", processes=[self.console])
-        return url_file.read_text().strip()
+        return url_file.read_text().split()[0]
 
     def state(self):
         status, answer = request(self.url + "api/state")
@@ -91,6 +89,11 @@ class ConsoleRig:
         for process in reversed(self.processes):
             process.close()
         self.sim.stop()
+        # The nodes' logs beside the screenshots: pytest's temporary directories are pruned.
+        logs = SHOTS / "logs"
+        logs.mkdir(parents=True, exist_ok=True)
+        for log in self.tmp.glob("*.log"):
+            shutil.copy2(log, logs / log.name)
 
 
 @pytest.fixture(scope="module")
@@ -133,13 +136,12 @@ class Page:
         self.foreign = []      # requests for anything but the console (refused)
         self.errors = []       # console errors and uncaught exceptions
 
-        def route(r):
-            if r.request.url.startswith(url) or r.request.url.startswith("data:"):
-                r.continue_()
-            else:
-                self.foreign.append(r.request.url)
-                r.abort()
-        self.context.route("**/*", route)
+        def refuse(r):
+            self.foreign.append(r.request.url)
+            r.abort()
+        # Only what is not the console's is routed (to Python, and refused): a routed request waits for this
+        # process to call Playwright, which would hold the console's own requests (a STOP) in a test's wait loop.
+        self.context.route(re.compile("^(?!" + re.escape(url) + ")(?!data:)"), refuse)
         self.page = self.context.new_page()
         self.page.on("console", lambda m: m.type == "error" and self.errors.append(m.text))
         self.page.on("pageerror", lambda e: self.errors.append(str(e)))
@@ -151,8 +153,11 @@ class Page:
 
     def wait_text(self, selector, pattern, timeout=20.0):
         """Waits until the element's text matches the regular expression."""
-        return wait_for(lambda: re.search(pattern, self.text(selector)), timeout,
-                        message=f"{selector} matching {pattern!r} (now {self.text(selector)!r})")
+        try:
+            return wait_for(lambda: re.search(pattern, self.text(selector)), timeout)
+        except TimeoutError:
+            raise TimeoutError(f"{selector} did not match {pattern!r} within {timeout} s: "
+                               f"{self.text(selector)!r}") from None
 
     def close(self):
         try:  # release control for the next page
@@ -207,8 +212,13 @@ def _rotate_from_page(page, rig):
     page.page.fill("#rotate-oa", "0")
     page.page.fill("#rotate-time", "0")
     page.page.click("#rotate")
-    wait_for(lambda: (s := rig.state())["table"]["inner"]["moving"] and abs(s["table"]["inner"]["rate"]) > 19, 20,
-             message="the table turning at 20 deg/s")
+    page.wait_text("#manual-message", "sent: rotate")
+    try:
+        wait_for(lambda: (s := rig.state())["table"]["inner"]["moving"] and abs(s["table"]["inner"]["rate"]) > 19,
+                 20)
+    except TimeoutError:
+        state = rig.state()
+        raise TimeoutError(f"the table is not turning at 20 deg/s: {state['table']}, last goal {state['last_goal']}")
 
 
 @pytest.mark.parametrize("how", ["button", "escape"])
@@ -221,7 +231,13 @@ def test_stop_during_a_rotation_sends_ab_and_the_page_shows_the_table_standing(p
         page.page.get_by_role("button", name="STOP").click()
     else:
         page.page.keyboard.press("Escape")
-    ab = wait_for(lambda: rig.ab_since(t0), 5, interval=0.001, message="AB on the ESP301's wire")
+    try:
+        ab = wait_for(lambda: rig.ab_since(t0), 5, interval=0.001)
+    except TimeoutError:
+        raise TimeoutError(f"no AB on the ESP301's wire within 5 s of STOP ({how}); the page says "
+                           f"{page.text('#manual-message')!r}; wire since t0-1 s: "
+                           f"{[(round(t - t0, 3), c) for t, c in rig.sim.table.commands if t >= t0 - 1 and c[-1] != '?' and 'T' not in c]}; "
+                           f"stats {page.page.evaluate('window.consoleStats.lastStop')}") from None
     assert ab - t0 < 1.0
     page.wait_text("#manual-message", "STOP: AB sent")
     page.wait_text("#ia-moving", "^no$")
@@ -361,7 +377,7 @@ def test_a_non_loopback_bind_needs_the_token(rig, tmp_path):
                           env=ros_environment(), log_dir=tmp_path)
     try:
         wait_for((tmp_path / "url").exists, 30, message="the console's URL", processes=[console])
-        port = (tmp_path / "url").read_text().strip().rstrip("/").rsplit(":", 1)[1]
+        port = (tmp_path / "url").read_text().split()[0].rstrip("/").rsplit(":", 1)[1]
         base = f"http://127.0.0.1:{port}/"
         token = token_file.read_text().strip()
         assert oct(token_file.stat().st_mode & 0o777) == "0o600" and len(token) >= 20
@@ -383,3 +399,55 @@ def test_a_non_loopback_bind_needs_the_token(rig, tmp_path):
             assert response.status == 200
     finally:
         console.close()
+
+
+def test_foxglove_serves_the_table_state_and_the_sensor_frames_to_a_client_of_its_protocol(rig, tmp_path):
+    """A client of the Foxglove WebSocket protocol (JSON control messages, binary message data)."""
+    import asyncio
+    import concurrent.futures
+    import struct
+
+    import aiohttp
+    console = NodeProcess("operator_console", ["--ros-args", "-p", "http_port:=0", "-p", "foxglove:=true",
+                                               "-p", "foxglove_port:=0", "-p", f"output_root:={tmp_path}",
+                                               "-p", f"url_file:={tmp_path / 'url'}"],
+                          env=ros_environment(), log_dir=tmp_path)
+
+    async def watch(url):
+        """{topic: first message} of /table/state and /imu/raw_frame."""
+        async with aiohttp.ClientSession() as session:
+            async with session.ws_connect(url, protocols=("foxglove.sdk.v1",)) as socket:
+                channels, got = {}, {}
+                deadline = time.monotonic() + 30
+                while len(got) < 2 and time.monotonic() < deadline:
+                    msg = await socket.receive(timeout=10)
+                    if msg.type == aiohttp.WSMsgType.TEXT:
+                        data = json.loads(msg.data)
+                        if data.get("op") == "advertise":
+                            for channel in data["channels"]:
+                                channels[channel["id"]] = channel["topic"]
+                            await socket.send_str(json.dumps({"op": "subscribe", "subscriptions": [
+                                {"id": cid, "channelId": cid} for cid in channels]}))
+                    elif msg.type == aiohttp.WSMsgType.BINARY and msg.data[0] == 1:   # message data
+                        subscription, = struct.unpack_from("<I", msg.data, 1)
+                        got.setdefault(channels[subscription], json.loads(msg.data[13:]))
+                    elif msg.type in (aiohttp.WSMsgType.CLOSED, aiohttp.WSMsgType.ERROR):
+                        break
+                return got
+    try:
+        wait_for(lambda: (tmp_path / "url").exists(), 30, message="the console's URLs", processes=[console])
+        foxglove_url = (tmp_path / "url").read_text().split()[1]
+        with concurrent.futures.ThreadPoolExecutor(1) as pool:   # Playwright's loop runs in this thread
+            got = pool.submit(asyncio.run, watch(foxglove_url)).result(60)
+        assert got["/table/state"]["connected"] is True and "outer_wrap" in got["/table/state"]
+        assert "acc1.x" in got["/imu/raw_frame"]["values"] and got["/imu/raw_frame"]["sample_counter"] > 0
+    finally:
+        console.close()
+
+
+def test_the_guard_against_foreign_requests_catches_one(pages):
+    """The check of the page-load test can fail: a request for anything but the console is seen (and refused)."""
+    page = pages()
+    page.page.evaluate("fetch('http://elsewhere.invalid/chart.js').catch(() => null)")
+    wait_for(lambda: page.page.evaluate("1") and page.foreign, 10, message="the foreign request seen")
+    assert page.foreign == ["http://elsewhere.invalid/chart.js"]

@@ -39,6 +39,7 @@ PYTHON_KEYS = {
     "zstandard": "python3-zstandard",
     "lz4": "python3-lz4",
     "aiohttp": "python3-aiohttp-pip",
+    "foxglove": "python3-foxglove-sdk-pip",
 }
 # ROS packages whose Python module has the package's name (interface packages: every *_msgs,
 # *_srvs, *_interfaces module). The project's own packages are added from src/.

@@ -19,6 +19,7 @@
   <exec_depend>rotary_table</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-aiohttp-pip</exec_depend>
+  <exec_depend>python3-foxglove-sdk-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -28,6 +28,8 @@ def add_parser(sub):
     con.add_argument("--out", metavar="DIR", help="root of the run directories (default: the rig file's, ./runs)")
     con.add_argument("--token-file", metavar="F", help="where the token of a non-loopback bind is kept "
                                                        "(default: <out>/console-token)")
+    con.add_argument("--foxglove", action="store_true",
+                     help="also serve the table state and the sensor frames to Foxglove on ws://127.0.0.1:8765")
     con.add_argument("--unit", metavar="NAME", help="name of the unit under calibration (default: sim or unit)")
 
 
@@ -39,7 +41,7 @@ def _wait_url(graph, url_file, alive):
             raise commands.UserError(f"the console did not start within {URL_TIMEOUT:g} s; its log: "
                                      f"{graph.log_dir / 'operator_console.log'}")
         time.sleep(0.05)
-    return url_file.read_text().strip()
+    return url_file.read_text().split()    # the page's URL, then the Foxglove server's (--foxglove)
 
 
 def run(args):
@@ -51,7 +53,7 @@ def run(args):
     work = pathlib.Path(tempfile.mkdtemp(prefix="autocal-console-"))
     url_file = work / "console-url"
     overrides = {"bind": args.bind, "http_port": args.http_port, "output_root": str(out), "url_file": str(url_file),
-                 "unit_name": args.unit or ("sim" if args.sim else "unit")}
+                 "unit_name": args.unit or ("sim" if args.sim else "unit"), "foxglove": bool(args.foxglove)}
     token = None
     if not is_loopback(args.bind):
         token_file = pathlib.Path(args.token_file) if args.token_file else out / "console-token"
@@ -83,9 +85,11 @@ def run(args):
             graph.start("operator_console", overrides)
         except GraphError as exc:
             raise commands.UserError(str(exc)) from None
-        url = _wait_url(graph, url_file, alive)
+        url, *foxglove = _wait_url(graph, url_file, alive)
         print(f"autocal: operator console at {url} (ROS_DOMAIN_ID {env['ROS_DOMAIN_ID']}, node logs in "
               f"{graph.log_dir}); Ctrl-C stops the table and the graph", flush=True)
+        if foxglove:
+            print(f"autocal: Foxglove server at {foxglove[0]} (table state, sensor frames)", flush=True)
         if token is not None:
             print(f"autocal: console token (once; also in {overrides['token_file']}): {token}", flush=True)
             print(f"autocal: open {url}login?token={token}", flush=True)

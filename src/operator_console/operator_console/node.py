@@ -45,7 +45,8 @@ class ConsoleNode(Node):
         super().__init__("operator_console")
         p = {name: self.declare_parameter(name, default).value for name, default in (
             ("bind", "127.0.0.1"), ("http_port", 8080), ("output_root", "runs"), ("layout_file", ""),
-            ("unit_name", "unit"), ("url_file", ""), ("token_file", ""), ("push_rate_hz", 20.0))}
+            ("unit_name", "unit"), ("url_file", ""), ("token_file", ""), ("push_rate_hz", 20.0),
+            ("foxglove", False), ("foxglove_port", 8765))}
         if not 0 <= p["http_port"] <= 65535:
             raise ValueError(f"http_port = {p['http_port']} (allowed: 0..65535, 0: any free port)")
         if not 1.0 <= p["push_rate_hz"] <= 100.0:
@@ -74,7 +75,12 @@ class ConsoleNode(Node):
                         "run_procedure": ActionClient(self, RunProcedure, "calibration/run_procedure")}
         self.params_client = self.create_client(GetParameters, "/rotary_table/get_parameters")
         self._limits_pending = False
-        self.create_subscription(TableState, "table/state", self.state.on_table, 10)
+        self.foxglove = None
+        if p["foxglove"]:
+            from operator_console.foxglove_live import FoxgloveLive
+            self.foxglove = FoxgloveLive("127.0.0.1", p["foxglove_port"])
+            self.get_logger().info(f"Foxglove server at ws://127.0.0.1:{self.foxglove.port}")
+        self.create_subscription(TableState, "table/state", self._on_table, 10)
         # Best effort: a slow console never holds the bridge's publisher back.
         # Its bytes (raw): unpacked in place by FrameReader, the frames' rate costs no message objects.
         self.frame_reader = FrameReader()
@@ -95,14 +101,22 @@ class ConsoleNode(Node):
         url = self.server.start()
         if p["url_file"]:
             tmp = pathlib.Path(p["url_file"] + ".tmp")
-            tmp.write_text(url + "\n")
+            tmp.write_text(url + "\n" + (f"ws://127.0.0.1:{self.foxglove.port}\n" if self.foxglove else ""))
             os.replace(tmp, p["url_file"])
         self.get_logger().info(f"operator console at {url}")
 
     # ---- subscriptions --------------------------------------------------------------------------
 
+    def _on_table(self, msg):
+        self.state.on_table(msg)
+        if self.foxglove is not None:
+            self.foxglove.on_table(msg, self.state.homed)
+
     def _on_frame(self, data):
-        self.state.on_frame(*self.frame_reader.read(data))
+        names, values, counter, lost = self.frame_reader.read(data)
+        self.state.on_frame(names, values, lost)
+        if self.foxglove is not None:
+            self.foxglove.on_frame(names, values, counter, lost)
 
     def _on_diagnostics(self, msg):
         self.state.on_diagnostics([(s.name, s.level[0] if isinstance(s.level, bytes) else s.level, s.message,
@@ -289,6 +303,8 @@ class ConsoleNode(Node):
 
     def destroy_node(self):
         self.server.stop_server()
+        if self.foxglove is not None:
+            self.foxglove.stop()
         return super().destroy_node()
 
 
