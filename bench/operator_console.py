@@ -103,7 +103,7 @@ def throughput(browser, seconds, work):
                                                    "-p", f"url_file:={work / 'url'}"], env=env, log_dir=work)
         nodes.append(console)
         wait_for((work / "url").exists, 30, message="the console's URL", processes=nodes)
-        url = (work / "url").read_text().strip()
+        url = (work / "url").read_text().split()[0]
 
         def state():
             return request(url + "api/state")[1]
