@@ -78,8 +78,41 @@ def stop_latency(browser, clicks, work):
         rig.close()
 
 
-def throughput(browser, seconds, work):
-    """Console node at 1,000 frames/s (rig_sim at 2 kHz internal, decimation 2) with two pages open."""
+class BridgeCounters:
+    """imu_bridge's /diagnostics counters, heard by a node of this process (the baseline has no console)."""
+
+    def __init__(self):
+        import threading
+
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node("bench_listener", context=self.context)
+        self.values = {}
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on, 10)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+
+    def _on(self, msg):
+        for status in msg.status:
+            if status.name.startswith("imu_bridge"):
+                self.values = {kv.key: kv.value for kv in status.values}
+
+    def close(self):
+        import rclpy
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+def throughput(browser, seconds, work, with_console=True):
+    """Console node at 1,000 frames/s (rig_sim at 2 kHz internal, decimation 2) with two pages open; without
+    the console (with_console False), the bridge alone on the same machine at the same time, for comparison."""
     from test_operator_console_browser import LAYOUT, request
     work.mkdir(parents=True, exist_ok=True)
     params = work / "rig_sim.yaml"
@@ -98,6 +131,8 @@ def throughput(browser, seconds, work):
                                                 "-p", f"layout_file:={LAYOUT}"], env=env, log_dir=work))
         nodes.append(NodeProcess("rotary_table", ["--ros-args", "-p", f"port:={work / 'table'}"], env=env,
                                  log_dir=work))
+        if not with_console:
+            return bridge_alone(seconds, nodes)
         console = NodeProcess("operator_console", ["--ros-args", "-p", "http_port:=0", "-p", f"layout_file:={LAYOUT}",
                                                    "-p", f"output_root:={work / 'runs'}",
                                                    "-p", f"url_file:={work / 'url'}"], env=env, log_dir=work)
@@ -139,10 +174,26 @@ def throughput(browser, seconds, work):
             node.close()
 
 
+def bridge_alone(seconds, nodes):
+    listener = BridgeCounters()
+    try:
+        wait_for(lambda: listener.values.get("frames"), 60, message="imu_bridge's diagnostics", processes=nodes)
+        time.sleep(3.0)  # warm-up, as with the console
+        b0, t0 = dict(listener.values), time.monotonic()
+        time.sleep(seconds)
+        b1, t1 = dict(listener.values), time.monotonic()
+        return {"elapsed": t1 - t0, "bridge_rate": float(b1["frame_rate_hz"]),
+                "bridge_lost": int(b1["lost_frames"]) - int(b0["lost_frames"]),
+                "bridge_rejected": int(b1["rejected_frames"]) - int(b0["rejected_frames"])}
+    finally:
+        listener.close()
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--clicks", type=int, default=50, help="STOP clicks during rotations")
     parser.add_argument("--seconds", type=float, default=30.0, help="measuring window at 1,000 frames/s")
+    parser.add_argument("--only", choices=("stop", "rate"), help="one of the two measurements")
     args = parser.parse_args()
     os.environ.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 100 + 1))
     os.environ.update({k: v for k, v in ros_environment().items() if k.startswith(("RMW_", "FAST", "ROS_"))})
@@ -151,26 +202,41 @@ def main():
     with tempfile.TemporaryDirectory(prefix="console_bench_") as work, sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
         try:
-            to_ab, to_ab_driver, to_page = stop_latency(browser, args.clicks, pathlib.Path(work))
-            driver = [v * 1000 for v in to_ab_driver]
-            print(f"Playwright's click call -> AB on the wire: p50 {percentile(driver, 50):.1f} ms  "
-                  f"p99 {percentile(driver, 99):.1f} ms (includes the driver's own round trips)")
-            ms = [v * 1000 for v in to_ab]
-            print(f"STOP click event in the page -> AB on the wire, during rotations: n={len(ms)}  p50 {percentile(ms, 50):.1f} ms  "
-                  f"p90 {percentile(ms, 90):.1f} ms  p99 {percentile(ms, 99):.1f} ms  max {max(ms):.1f} ms  "
-                  f"mean {statistics.mean(ms):.1f} ms ({'meets' if percentile(ms, 99) < 100 else 'MISSES'} "
-                  f"the 100 ms target)")
-            page_ms = [v * 1000 for v in to_page]
-            print(f"STOP click -> the page shows the answer: p50 {percentile(page_ms, 50):.1f} ms  "
-                  f"p99 {percentile(page_ms, 99):.1f} ms")
-            r = throughput(browser, args.seconds, pathlib.Path(work) / "rate")
-            print(f"1,000 frames/s, two pages, {r['elapsed']:.0f} s, table turning: bridge {r['bridge_rate']:.0f} "
-                  f"frames/s, lost {r['bridge_lost']}, rejected {r['bridge_rejected']}; console received "
-                  f"{r['console_rate']:.0f} frames/s; console node CPU {r['cpu']:.1f}% of one core "
-                  f"({'meets' if r['cpu'] <= 25 else 'MISSES'} 25 %); plots redrawn "
-                  + ", ".join(f"{v:.1f}/s" for v in r["plot_rates"]) + f" ({r['groups']} plots per page)")
+            if args.only != "rate":
+                stop_figures(browser, args.clicks, pathlib.Path(work))
+            if args.only != "stop":
+                rate_figures(browser, args.seconds, pathlib.Path(work))
         finally:
             browser.close()
+
+
+def stop_figures(browser, clicks, work):
+    """Prints the STOP latencies."""
+    to_ab, to_ab_driver, to_page = stop_latency(browser, clicks, work)
+    driver = [v * 1000 for v in to_ab_driver]
+    print(f"Playwright's click call -> AB on the wire: p50 {percentile(driver, 50):.1f} ms  "
+          f"p99 {percentile(driver, 99):.1f} ms (includes the driver's own round trips)")
+    ms = [v * 1000 for v in to_ab]
+    print(f"STOP click event in the page -> AB on the wire, during rotations: n={len(ms)}  p50 {percentile(ms, 50):.1f} ms  "
+          f"p90 {percentile(ms, 90):.1f} ms  p99 {percentile(ms, 99):.1f} ms  max {max(ms):.1f} ms  "
+          f"mean {statistics.mean(ms):.1f} ms ({'meets' if percentile(ms, 99) < 100 else 'MISSES'} "
+          f"the 100 ms target)")
+    page_ms = [v * 1000 for v in to_page]
+    print(f"STOP click -> the page shows the answer: p50 {percentile(page_ms, 50):.1f} ms  "
+          f"p99 {percentile(page_ms, 99):.1f} ms")
+
+
+def rate_figures(browser, seconds, work):
+    """Prints the bridge alone, then the console with two pages, at 1,000 frames/s."""
+    base = throughput(browser, seconds, work / "baseline", with_console=False)
+    print(f"baseline, no console, table at rest, {base['elapsed']:.0f} s: bridge {base['bridge_rate']:.0f} frames/s, lost "
+          f"{base['bridge_lost']}, rejected {base['bridge_rejected']}")
+    r = throughput(browser, seconds, work / "rate")
+    print(f"1,000 frames/s, two pages, {r['elapsed']:.0f} s, table turning: bridge {r['bridge_rate']:.0f} "
+          f"frames/s, lost {r['bridge_lost']}, rejected {r['bridge_rejected']}; console received "
+          f"{r['console_rate']:.0f} frames/s; console node CPU {r['cpu']:.1f}% of one core "
+          f"({'meets' if r['cpu'] <= 25 else 'MISSES'} 25 %); plots redrawn "
+          + ", ".join(f"{v:.1f}/s" for v in r["plot_rates"]) + f" ({r['groups']} plots per page)")
 
 
 if __name__ == "__main__":

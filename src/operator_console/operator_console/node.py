@@ -8,7 +8,9 @@ import time
 import rclpy
 from action_msgs.msg import GoalStatus
 from ament_index_python.packages import get_package_share_directory
+from autocal_core import params
 from autocal_core.layout import LayoutError, default_layout_file, load_layout
+from autocal_core.params import Param
 from calib_interfaces.action import Home, MoveTo, Rotate, RunProcedure
 from calib_interfaces.msg import RawFrame, TableState
 from diagnostic_msgs.msg import DiagnosticArray
@@ -20,13 +22,27 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rotary_table.limits import PARAMETER_OF
 from std_srvs.srv import Trigger
 
-from operator_console import access, manual, runs
+from operator_console import access, manual, progress, runs
 from operator_console.frames import FrameReader
 from operator_console.manual import ApiError
 from operator_console.server import ConsoleServer
 from operator_console.state import ConsoleState
 
 ANSWER_TIMEOUT_S = 5.0       # a goal's acceptance, the stop service's answer
+PARAMS = (
+    Param("bind", "127.0.0.1", "address the page is served on; any but loopback needs the token", read_only=True),
+    Param("http_port", 8080, "port of the page (0: any free port)", (0, 65535), read_only=True),
+    Param("output_root", "runs", "root of the run directories and procedure files", read_only=True),
+    Param("layout_file", "", "layout of the sensor unit (empty: autocal_core's scc4.yaml)", read_only=True),
+    Param("unit_name", "unit", "name of the unit under calibration in the runs started here"),
+    Param("url_file", "", "file the page's URL is written to once it listens (empty: none)", read_only=True),
+    Param("token_file", "", "token of a non-loopback bind (empty: <output_root>/console-token)", read_only=True),
+    Param("push_rate_hz", 20.0, "pushes of state and frames to each page per second", (1.0, 100.0),
+          read_only=True),
+    Param("foxglove", False, "also serve the table state and the frames to Foxglove", read_only=True),
+    Param("foxglove_port", 8765, "port of the Foxglove server on 127.0.0.1 (0: any free port)", (0, 65535),
+          read_only=True),
+)
 STATUS = {GoalStatus.STATUS_SUCCEEDED: "succeeded", GoalStatus.STATUS_CANCELED: "canceled",
           GoalStatus.STATUS_ABORTED: "aborted"}
 
@@ -43,14 +59,7 @@ class ConsoleNode(Node):
 
     def __init__(self):
         super().__init__("operator_console")
-        p = {name: self.declare_parameter(name, default).value for name, default in (
-            ("bind", "127.0.0.1"), ("http_port", 8080), ("output_root", "runs"), ("layout_file", ""),
-            ("unit_name", "unit"), ("url_file", ""), ("token_file", ""), ("push_rate_hz", 20.0),
-            ("foxglove", False), ("foxglove_port", 8765))}
-        if not 0 <= p["http_port"] <= 65535:
-            raise ValueError(f"http_port = {p['http_port']} (allowed: 0..65535, 0: any free port)")
-        if not 1.0 <= p["push_rate_hz"] <= 100.0:
-            raise ValueError(f"push_rate_hz = {p['push_rate_hz']} (allowed: 1..100)")
+        p = params.declare(self, PARAMS)
         self.output_root = pathlib.Path(p["output_root"]).resolve()
         self.unit_name = p["unit_name"]
         layout_path = pathlib.Path(p["layout_file"]) if p["layout_file"] else default_layout_file()
@@ -234,10 +243,7 @@ class ConsoleNode(Node):
             raise ApiError(422, "invalid_procedure", "; ".join(checked["errors"]), errors=checked["errors"])
         self._no_run()
         self.output_root.mkdir(parents=True, exist_ok=True)
-        run = {"status": "starting", "procedure": procedure_id, "name": checked["name"], "step": 0,
-               "count": checked["steps"], "command": "", "state": "", "elapsed": 0.0,
-               "remaining": checked["planned_s"], "live": {}, "message": "", "run_directory": None,
-               "report": None, "residuals": None, "parameters": None}
+        run = progress.started(procedure_id, checked)
         self.state.set_run(run)
         goal = RunProcedure.Goal(procedure_file=str(path), output_root=str(self.output_root), unit_name=self.unit_name)
         with self._lock:
@@ -255,28 +261,12 @@ class ConsoleNode(Node):
                 "planned_s": checked["planned_s"]}
 
     def _on_run_feedback(self, message):
-        f = message.feedback
-        self.state.update_run(step=int(f.step_index), count=int(f.step_count), command=f.command, state=f.state,
-                              elapsed=round(f.elapsed, 1), remaining=round(f.remaining, 1),
-                              live={n: round(v, 6) for n, v in zip(f.live_names, f.live_average)})
+        self.state.update_run(**progress.from_feedback(message.feedback))
 
     def _on_run_result(self, future):
         response = future.result()
-        result = response.result
-        changes = {"status": "succeeded" if response.status == GoalStatus.STATUS_SUCCEEDED and result.success
-                   else STATUS.get(response.status, "failed") if response.status != GoalStatus.STATUS_SUCCEEDED
-                   else "failed", "message": result.message, "residuals": runs.residuals(result.residuals)}
-        if result.run_directory:
-            run_dir = pathlib.Path(result.run_directory)
-            changes["run_directory"] = run_dir.name
-            if (run_dir / runs.REPORT_NAME).is_file():
-                changes["report"] = f"/runs/{run_dir.name}/{runs.REPORT_NAME}"
-        if result.calibration_file:
-            try:
-                changes["parameters"] = runs.parameters(result.calibration_file)
-            except Exception as exc:  # noqa: BLE001 - the residuals still show
-                self.get_logger().warning(f"parameters of {result.calibration_file} not read: {exc}")
-        self.state.update_run(**changes)
+        status = STATUS.get(response.status, "failed")
+        self.state.update_run(**progress.from_result(status, response.result, self.get_logger().warning))
         with self._lock:
             self._run = None
 

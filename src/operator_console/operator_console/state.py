@@ -1,5 +1,6 @@
 """The console's live model of the rig (table, sensor link, diagnostics, run), fed by the node, read by the server."""
 
+import collections
 import math
 import threading
 import time
@@ -61,7 +62,7 @@ class ConsoleState:
         self.diagnostics = {}
         self.frames = 0
         self.lost_frames = 0
-        self._rate_window = []         # receive times of the last second of frames
+        self._rate_window = collections.deque()   # receive times of the last second of frames
         self.run = None
         self.last_goal = None
         self.limits = None
@@ -97,10 +98,10 @@ class ConsoleState:
             self.samples.append(now - self.t0, row)
             self.frames += 1
             self.lost_frames = int(lost_frames)
-            self._rate_window.append(now)
-            if len(self._rate_window) > 4096 or self._rate_window[0] < now - 1.0:
-                cut = now - 1.0
-                self._rate_window = [t for t in self._rate_window if t >= cut]
+            window = self._rate_window
+            window.append(now)
+            while window[0] < now - 1.0:
+                window.popleft()
 
     def on_diagnostics(self, statuses):
         """statuses: (name, level, message, {key: value}) of one /diagnostics message."""
@@ -156,8 +157,8 @@ class ConsoleState:
                 table["wrap_left"] = (None if self.cable_wrap is None or wrap is None
                                       else round(self.cable_wrap - abs(wrap), 3))
             bridge = next((d["values"] for d in self.diagnostics.values() if d["node"] == "imu_bridge"), {})
-            recent = [t for t in self._rate_window if t >= now - 1.0]
-            link = {"frames": self.frames, "frame_rate_hz": float(len(recent)), "lost_frames": self.lost_frames,
+            recent = sum(1 for t in self._rate_window if t >= now - 1.0)
+            link = {"frames": self.frames, "frame_rate_hz": float(recent), "lost_frames": self.lost_frames,
                     "bridge": {k: bridge[k] for k in BRIDGE_COUNTERS if k in bridge}}
             diagnostics = [{k: v for k, v in d.items() if k != "received"} | {"age_s": round(now - d["received"], 1)}
                            for d in sorted(self.diagnostics.values(), key=lambda d: d["name"])]
