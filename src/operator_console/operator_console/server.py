@@ -4,6 +4,7 @@ import asyncio
 import json
 import pathlib
 import secrets
+import socket
 import threading
 
 from aiohttp import WSMsgType, web
@@ -255,7 +256,9 @@ class ConsoleServer:
         site = web.TCPSite(self._runner, self.bind, self.port)
         await site.start()
         port = site._server.sockets[0].getsockname()[1]
-        host = f"[{self.bind}]" if ":" in self.bind else self.bind
+        # Every address: name the machine, so the printed URL opens from elsewhere too.
+        host = socket.gethostname() if self.bind in ("0.0.0.0", "::") else self.bind
+        host = f"[{host}]" if ":" in host else host
         self.url = f"http://{host}:{port}/"
         self._push_task = asyncio.get_running_loop().create_task(self._push())
         self._ready.set()
