@@ -451,3 +451,21 @@ def test_the_guard_against_foreign_requests_catches_one(pages):
     page.page.evaluate("fetch('http://elsewhere.invalid/chart.js').catch(() => null)")
     wait_for(lambda: page.page.evaluate("1") and page.foreign, 10, message="the foreign request seen")
     assert page.foreign == ["http://elsewhere.invalid/chart.js"]
+
+
+def test_cancel_from_the_page_stops_the_table_first_then_ends_the_run(pages, rig):
+    page = pages()
+    page.page.select_option("#procedure", "shipped/short.yaml")
+    page.page.click("#start-run")
+    page.wait_text("#run-line", r"running - step [3-8] of 9 ", timeout=60)
+    t0 = time.monotonic()
+    page.page.click("#cancel-run")
+    ab = wait_for(lambda: rig.ab_since(t0), 5, interval=0.001, message="AB after Cancel")
+    page.wait_text("#validation", "table stopped, run canceling")
+    page.wait_text("#run-result", r"run (canceled|aborted)", timeout=60)
+    wait_for(lambda: not rig.state()["table"]["moving"], 10, message="the table standing")
+    # Nothing moved the table after the AB but what the run's own end may send (no new motion).
+    assert [c for t, c in rig.sim.table.commands if t > ab and MOTION.match(c)] == []
+    run_name = rig.state()["run"]["run_directory"]
+    status, history = request(rig.url + "api/runs")
+    assert next(r for r in history["runs"] if r["name"] == run_name)["status"] in ("failed", "incomplete")
