@@ -176,31 +176,56 @@ class ConsoleNode(Node):
             if self._run is not None:
                 raise ApiError(409, "run_active", "a run is in progress: cancel it first (or STOP)")
 
+    def _on_executor(self, call, what):
+        """call() run on the executor's thread, its value returned here (a server thread).
+
+        rclpy's ActionClient files a request's future only after sending it, without a lock: an answer
+        handled by the executor in between is dropped ("unexpected goal response") and the future never
+        completes. Sent from the executor's own thread, no answer can be handled in between.
+        """
+        box, done = {}, threading.Event()
+
+        def run():
+            try:
+                box["value"] = call()
+            except Exception as exc:  # noqa: BLE001 - raised again in the caller's thread
+                box["error"] = exc
+            finally:
+                done.set()
+        self.executor.create_task(run)
+        if not done.wait(ANSWER_TIMEOUT_S):
+            raise ApiError(504, "no_answer", f"{what}: the node's executor did not run the call within "
+                                             f"{ANSWER_TIMEOUT_S:g} s")
+        if "error" in box:
+            raise box["error"]
+        return box["value"]
+
     def _send(self, name, goal, feedback=None):
+        """Sends a goal; (handle, result future) once it is accepted, ApiError otherwise."""
         client = self.actions[name]
         if not client.server_is_ready() and not client.wait_for_server(timeout_sec=1.0):
             server = "calibration/run_procedure" if name == "run_procedure" else f"table/{name}"
             raise ApiError(503, "no_server", f"no action server {server}: is its node running?")
         if hasattr(goal, "client"):
             goal.client = self.get_fully_qualified_name()   # the table stops the goal should this node die
-        future = client.send_goal_async(goal, feedback_callback=feedback)
+        future = self._on_executor(lambda: client.send_goal_async(goal, feedback_callback=feedback), name)
         if not _wait(future, ANSWER_TIMEOUT_S):
             raise ApiError(504, "no_answer", f"{name}: the goal was not answered within {ANSWER_TIMEOUT_S:g} s")
         handle = future.result()
         if not handle.accepted:
             raise ApiError(409, "rejected", f"{name}: the goal was rejected")
-        return handle
+        return handle, self._on_executor(handle.get_result_async, name)
 
     def _manual(self, name, goal, what):
         self._no_run()
-        handle = self._send(name, goal)
+        handle, result = self._send(name, goal)
         self.state.set_last_goal({"goal": name, "what": what, "status": "running", "message": ""})
 
         def done(f):
             result = f.result()
             self.state.set_last_goal({"goal": name, "what": what, "status": STATUS.get(result.status, "ended"),
                                       "message": result.result.message})
-        handle.get_result_async().add_done_callback(done)
+        result.add_done_callback(done)
         return {"accepted": True, "goal": name, "what": what}
 
     def home(self, body):
@@ -249,14 +274,14 @@ class ConsoleNode(Node):
         with self._lock:
             self._run_started = time.time()
         try:
-            handle = self._send("run_procedure", goal, self._on_run_feedback)
+            handle, result = self._send("run_procedure", goal, self._on_run_feedback)
         except ApiError as exc:
             self.state.update_run(status="failed", message=exc.detail)
             raise
         with self._lock:
             self._run = handle
         self.state.update_run(status="running")
-        handle.get_result_async().add_done_callback(self._on_run_result)
+        result.add_done_callback(self._on_run_result)
         return {"accepted": True, "procedure": procedure_id, "steps": checked["steps"],
                 "planned_s": checked["planned_s"]}
 
@@ -277,7 +302,7 @@ class ConsoleNode(Node):
         if handle is None:
             raise ApiError(404, "no_run", "no run of this console is in progress")
         answer = self.stop()
-        handle.cancel_goal_async()
+        self._on_executor(handle.cancel_goal_async, "cancel")
         self.state.update_run(status="canceling")
         return {"canceling": True, "stop": answer}
 
