@@ -41,6 +41,8 @@ PYTHON_KEYS = {
     "sqlalchemy": "python3-sqlalchemy",
     "psycopg": "python3-psycopg",
     "imucal": "python3-imucal-pip",
+    "aiohttp": "python3-aiohttp-pip",
+    "foxglove": "python3-foxglove-sdk-pip",
 }
 # ROS packages whose Python module has the package's name (interface packages: every *_msgs,
 # *_srvs, *_interfaces module). The project's own packages are added from src/.

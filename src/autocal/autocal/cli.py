@@ -5,7 +5,7 @@ import os
 import signal
 import sys
 
-from autocal import commands, store_commands, verify
+from autocal import commands, console, store_commands, verify
 
 # The solver's methods (calib_solver.estimator.METHODS), named here so --help needs no numpy.
 METHOD_CHOICES = ("sensor_model", "correction")
@@ -109,6 +109,8 @@ def _parser():
     lab.add_argument("--peer", action="append", default=[], metavar="ADDR",
                      help="IPv4 address of another machine of the lab (repeat for each)")
     lab.add_argument("--out", metavar="F", help="profile file to write (default: fastdds_lab.xml)")
+
+    console.add_parser(sub)
 
     live = sub.add_parser("live", help="live view of the sensor fields marked show")
     _rig_option(live)

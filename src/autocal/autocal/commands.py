@@ -25,8 +25,14 @@ def run(args):
     handler = {"calibrate": calibrate, "up": up, "solve": solve, "recalibrate": recalibrate, "recover": recover,
                "validate": validate, "plan": plan_procedure, "table": table, "live": live, "lab-profile": lab_profile,
                "verify": verify.verify, "store": store_commands.store_import, "units": store_commands.units,
-               "history": store_commands.history, "export": store_commands.export}[args.command]
+               "history": store_commands.history, "export": store_commands.export,
+               "console": _console}[args.command]
     return handler(args)
+
+
+def _console(args):
+    from autocal import console
+    return console.run(args)
 
 
 # --- configuration ------------------------------------------------------------------------------

@@ -1,0 +1,345 @@
+"""The operator_console node: listens to the rig, calls the table and the sequencer, serves the page (server.py)."""
+
+import os
+import pathlib
+import threading
+import time
+
+import rclpy
+from action_msgs.msg import GoalStatus
+from ament_index_python.packages import get_package_share_directory
+from autocal_core import params
+from autocal_core.layout import LayoutError, default_layout_file, load_layout
+from autocal_core.params import Param
+from calib_interfaces.action import Home, MoveTo, Rotate, RunProcedure
+from calib_interfaces.msg import RawFrame, TableState
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.srv import GetParameters
+from rclpy.action import ActionClient
+from rclpy.node import Node
+from rclpy.parameter import parameter_value_to_python
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rotary_table.limits import PARAMETER_OF
+from std_srvs.srv import Trigger
+
+from operator_console import access, manual, progress, runs
+from operator_console.frames import FrameReader
+from operator_console.manual import ApiError
+from operator_console.server import ConsoleServer
+from operator_console.state import ConsoleState
+
+ANSWER_TIMEOUT_S = 5.0       # a goal's acceptance, the stop service's answer
+PARAMS = (
+    Param("bind", "127.0.0.1", "address the page is served on; any but loopback needs the token", read_only=True),
+    Param("http_port", 8080, "port of the page (0: any free port)", (0, 65535), read_only=True),
+    Param("output_root", "runs", "root of the run directories and procedure files", read_only=True),
+    Param("layout_file", "", "layout of the sensor unit (empty: autocal_core's scc4.yaml)", read_only=True),
+    Param("unit_name", "unit", "name of the unit under calibration in the runs started here"),
+    Param("url_file", "", "file the page's URL is written to once it listens (empty: none)", read_only=True),
+    Param("token_file", "", "token of a non-loopback bind (empty: <output_root>/console-token)", read_only=True),
+    Param("push_rate_hz", 20.0, "pushes of state and frames to each page per second", (1.0, 100.0),
+          read_only=True),
+    Param("foxglove", False, "also serve the table state and the frames to Foxglove", read_only=True),
+    Param("foxglove_port", 8765, "port of the Foxglove server on 127.0.0.1 (0: any free port)", (0, 65535),
+          read_only=True),
+)
+STATUS = {GoalStatus.STATUS_SUCCEEDED: "succeeded", GoalStatus.STATUS_CANCELED: "canceled",
+          GoalStatus.STATUS_ABORTED: "aborted"}
+
+
+def _wait(future, timeout):
+    """Waits (off the executor's thread) for an rclpy future; False on time-out."""
+    done = threading.Event()
+    future.add_done_callback(lambda _: done.set())
+    return done.wait(timeout)
+
+
+class ConsoleNode(Node):
+    """One more node of the rig's graph; every page action goes through here."""
+
+    def __init__(self):
+        super().__init__("operator_console")
+        p = params.declare(self, PARAMS)
+        self.output_root = pathlib.Path(p["output_root"]).resolve()
+        self.unit_name = p["unit_name"]
+        layout_path = pathlib.Path(p["layout_file"]) if p["layout_file"] else default_layout_file()
+        try:
+            layout = load_layout(layout_path)
+        except (LayoutError, OSError) as exc:
+            raise ValueError(f"layout_file: {exc}") from None
+        logged = [f for f in layout.fields if f.log]
+        self.state = ConsoleState([f.name for f in logged if f.show and f.kind != "temp"],
+                                  [f.name for f in logged if f.kind == "temp"])
+        self.control = access.Control()
+        share = pathlib.Path(get_package_share_directory("operator_console"))
+        self.api_doc = share / "console.md"
+        self._lock = threading.Lock()
+        self._run = None             # (goal handle, started monotonic) of the console's own run
+        self._run_started = None
+
+        self.stop_client = self.create_client(Trigger, "table/stop")
+        self.actions = {"home": ActionClient(self, Home, "table/home"),
+                        "move_to": ActionClient(self, MoveTo, "table/move_to"),
+                        "rotate": ActionClient(self, Rotate, "table/rotate"),
+                        "run_procedure": ActionClient(self, RunProcedure, "calibration/run_procedure")}
+        self.params_client = self.create_client(GetParameters, "/rotary_table/get_parameters")
+        self._limits_pending = False
+        self.foxglove = None
+        if p["foxglove"]:
+            from operator_console.foxglove_live import FoxgloveLive
+            self.foxglove = FoxgloveLive("127.0.0.1", p["foxglove_port"])
+            self.get_logger().info(f"Foxglove server at ws://127.0.0.1:{self.foxglove.port}")
+        self.create_subscription(TableState, "table/state", self._on_table, 10)
+        # Best effort: a slow console never holds the bridge's publisher back.
+        # Its bytes (raw): unpacked in place by FrameReader, the frames' rate costs no message objects.
+        self.frame_reader = FrameReader()
+        self.create_subscription(RawFrame, "imu/raw_frame", self._on_frame,
+                                 QoSProfile(depth=200, reliability=ReliabilityPolicy.BEST_EFFORT), raw=True)
+        self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 20)
+        self.create_timer(2.0, self._ask_limits)
+
+        token = None
+        if not access.is_loopback(p["bind"]):
+            token_file = pathlib.Path(p["token_file"]) if p["token_file"] else self.output_root / "console-token"
+            if token_file.is_file():
+                token = access.read_token(token_file)
+            else:
+                token = access.make_token(token_file)
+                self.get_logger().info(f"console token (also in {token_file}): {token}")
+        self.server = ConsoleServer(self, p["bind"], p["http_port"], token, p["push_rate_hz"])
+        url = self.server.start()
+        if p["url_file"]:
+            tmp = pathlib.Path(p["url_file"] + ".tmp")
+            tmp.write_text(url + "\n" + (f"ws://127.0.0.1:{self.foxglove.port}\n" if self.foxglove else ""))
+            os.replace(tmp, p["url_file"])
+        self.get_logger().info(f"operator console at {url}")
+
+    # ---- subscriptions --------------------------------------------------------------------------
+
+    def _on_table(self, msg):
+        self.state.on_table(msg)
+        if self.foxglove is not None:
+            self.foxglove.on_table(msg, self.state.homed)
+
+    def _on_frame(self, data):
+        names, values, counter, lost = self.frame_reader.read(data)
+        self.state.on_frame(names, values, lost)
+        if self.foxglove is not None:
+            self.foxglove.on_frame(names, values, counter, lost)
+
+    def _on_diagnostics(self, msg):
+        self.state.on_diagnostics([(s.name, s.level[0] if isinstance(s.level, bytes) else s.level, s.message,
+                                    {kv.key: kv.value for kv in s.values}) for s in msg.status])
+
+    def _ask_limits(self):
+        """The table node's own limits (its parameters), asked until it answers, then now and then again."""
+        if self._limits_pending or not self.params_client.service_is_ready():
+            return
+        self._limits_pending = True
+        names = list(PARAMETER_OF.values())
+        future = self.params_client.call_async(GetParameters.Request(names=names))
+
+        def done(f):
+            self._limits_pending = False
+            try:
+                values = {n: parameter_value_to_python(v) for n, v in zip(names, f.result().values)}
+                from calib_sequencer.procedure import table_limits
+                self.state.set_limits(table_limits({}, values))
+            except Exception as exc:  # noqa: BLE001 - keep the last limits, say why
+                self.get_logger().warning(f"table limits not read: {exc}")
+        future.add_done_callback(done)
+
+    def log_error(self, text):
+        self.get_logger().error(text)
+
+    # ---- the table ------------------------------------------------------------------------------
+
+    def stop_async(self):
+        """table/stop (AB on the wire): any page, any time; the request leaves at once, the answer is the future's."""
+        if not self.stop_client.service_is_ready():   # no waiting here: this runs on the server's event loop
+            raise ApiError(503, "no_table", "no table/stop service: is the rotary_table node running?")
+        return self.stop_client.call_async(Trigger.Request())
+
+    @staticmethod
+    def stop_answer(future):
+        answer = future.result()
+        return {"success": bool(answer.success), "message": answer.message}
+
+    def stop(self):
+        future = self.stop_async()
+        if not _wait(future, ANSWER_TIMEOUT_S):
+            raise ApiError(504, "no_answer", f"table/stop did not answer within {ANSWER_TIMEOUT_S:g} s")
+        return self.stop_answer(future)
+
+    def _no_run(self):
+        with self._lock:
+            if self._run is not None:
+                raise ApiError(409, "run_active", "a run is in progress: cancel it first (or STOP)")
+
+    def _on_executor(self, call, what):
+        """call() run on the executor's thread, its value returned here (a server thread).
+
+        rclpy's ActionClient files a request's future only after sending it, without a lock: an answer
+        handled by the executor in between is dropped ("unexpected goal response") and the future never
+        completes. Sent from the executor's own thread, no answer can be handled in between.
+        """
+        box, done = {}, threading.Event()
+
+        def run():
+            try:
+                box["value"] = call()
+            except Exception as exc:  # noqa: BLE001 - raised again in the caller's thread
+                box["error"] = exc
+            finally:
+                done.set()
+        self.executor.create_task(run)
+        if not done.wait(ANSWER_TIMEOUT_S):
+            raise ApiError(504, "no_answer", f"{what}: the node's executor did not run the call within "
+                                             f"{ANSWER_TIMEOUT_S:g} s")
+        if "error" in box:
+            raise box["error"]
+        return box["value"]
+
+    def _send(self, name, goal, feedback=None):
+        """Sends a goal; (handle, result future) once it is accepted, ApiError otherwise."""
+        client = self.actions[name]
+        if not client.server_is_ready() and not client.wait_for_server(timeout_sec=1.0):
+            server = "calibration/run_procedure" if name == "run_procedure" else f"table/{name}"
+            raise ApiError(503, "no_server", f"no action server {server}: is its node running?")
+        if hasattr(goal, "client"):
+            goal.client = self.get_fully_qualified_name()   # the table stops the goal should this node die
+        future = self._on_executor(lambda: client.send_goal_async(goal, feedback_callback=feedback), name)
+        if not _wait(future, ANSWER_TIMEOUT_S):
+            raise ApiError(504, "no_answer", f"{name}: the goal was not answered within {ANSWER_TIMEOUT_S:g} s")
+        handle = future.result()
+        if not handle.accepted:
+            raise ApiError(409, "rejected", f"{name}: the goal was rejected")
+        return handle, self._on_executor(handle.get_result_async, name)
+
+    def _manual(self, name, goal, what):
+        self._no_run()
+        handle, result = self._send(name, goal)
+        self.state.set_last_goal({"goal": name, "what": what, "status": "running", "message": ""})
+
+        def done(f):
+            result = f.result()
+            self.state.set_last_goal({"goal": name, "what": what, "status": STATUS.get(result.status, "ended"),
+                                      "message": result.result.message})
+        result.add_done_callback(done)
+        return {"accepted": True, "goal": name, "what": what}
+
+    def home(self, body):
+        manual.check_home(body)
+        return self._manual("home", Home.Goal(), "home")
+
+    def move(self, body):
+        ia, oa, speed = manual.check_move(body, self.state.limits)
+        return self._manual("move_to", MoveTo.Goal(inner_angle=ia, outer_angle=oa, speed=speed),
+                            f"move to IA {ia:g} deg, OA {oa:g} deg" + (f" at {speed:g} deg/s" if speed else ""))
+
+    def rotate(self, body):
+        table = self.state.table_snapshot()
+        ria, roa, duration = manual.check_rotate(body, self.state.limits, table and table["outer_wrap"])
+        return self._manual("rotate", Rotate.Goal(inner_rate=ria, outer_rate=roa, duration=duration),
+                            f"rotate IA {ria:g} deg/s, OA {roa:g} deg/s for "
+                            + (f"{duration:g} s" if duration else "until stopped"))
+
+    # ---- procedures and runs --------------------------------------------------------------------
+
+    def procedures(self):
+        return {"procedures": runs.procedures(self.output_root), "output_root": str(self.output_root)}
+
+    def _limits(self):
+        if self.state.limits is None:
+            raise ApiError(503, "no_limits", "the table node's limits are not known yet (is rotary_table running?)")
+        return self.state.limits
+
+    def validate(self, body):
+        from calib_sequencer.plan import Timing
+        path = runs.resolve((body or {}).get("procedure"), self.output_root)
+        return dict(runs.validate(path, self._limits(), Timing()), procedure=body["procedure"])
+
+    def start_run(self, body):
+        from calib_sequencer.plan import Timing
+        procedure_id = (body or {}).get("procedure")
+        path = runs.resolve(procedure_id, self.output_root)
+        checked = runs.validate(path, self._limits(), Timing())
+        if not checked["valid"]:
+            raise ApiError(422, "invalid_procedure", "; ".join(checked["errors"]), errors=checked["errors"])
+        self._no_run()
+        self.output_root.mkdir(parents=True, exist_ok=True)
+        run = progress.started(procedure_id, checked)
+        self.state.set_run(run)
+        goal = RunProcedure.Goal(procedure_file=str(path), output_root=str(self.output_root), unit_name=self.unit_name)
+        with self._lock:
+            self._run_started = time.time()
+        try:
+            handle, result = self._send("run_procedure", goal, self._on_run_feedback)
+        except ApiError as exc:
+            self.state.update_run(status="failed", message=exc.detail)
+            raise
+        with self._lock:
+            self._run = handle
+        self.state.update_run(status="running")
+        result.add_done_callback(self._on_run_result)
+        return {"accepted": True, "procedure": procedure_id, "steps": checked["steps"],
+                "planned_s": checked["planned_s"]}
+
+    def _on_run_feedback(self, message):
+        self.state.update_run(**progress.from_feedback(message.feedback))
+
+    def _on_run_result(self, future):
+        response = future.result()
+        status = STATUS.get(response.status, "failed")
+        self.state.update_run(**progress.from_result(status, response.result, self.get_logger().warning))
+        with self._lock:
+            self._run = None
+
+    def cancel_run(self, body):
+        """Stops the table first (AB), then cancels the run, which closes its recording."""
+        with self._lock:
+            handle = self._run
+        if handle is None:
+            raise ApiError(404, "no_run", "no run of this console is in progress")
+        answer = self.stop()
+        self._on_executor(handle.cancel_goal_async, "cancel")
+        self.state.update_run(status="canceling")
+        return {"canceling": True, "stop": answer}
+
+    def history(self):
+        current = None
+        with self._lock:
+            started = self._run_started if self._run is not None else None
+        if started is not None:  # the newest run directory made since this run started is the running one
+            made = [p for p in self.output_root.glob("*") if runs.is_run_directory(p)
+                    and p.stat().st_mtime >= started - 1.0]
+            current = max(made, key=lambda p: p.name) if made else None
+        return {"runs": runs.history(self.output_root, current), "output_root": str(self.output_root)}
+
+    def destroy_node(self):
+        self.server.stop_server()
+        if self.foxglove is not None:
+            self.foxglove.stop()
+        return super().destroy_node()
+
+
+def main(args=None):
+    rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.ALL)
+    try:
+        node = ConsoleNode()
+    except (ValueError, OSError, RuntimeError, rclpy.exceptions.InvalidParameterValueException,
+            rclpy.exceptions.InvalidParameterTypeException) as exc:
+        rclpy.logging.get_logger("operator_console").fatal(f"cannot start: {exc}")
+        rclpy.try_shutdown()
+        raise SystemExit(2) from None
+    # One thread: no callback here blocks (the server's threads wait on futures this thread completes),
+    # and the single-threaded executor costs the least per frame.
+    executor = rclpy.executors.SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
