@@ -4,12 +4,12 @@ import threading
 import time
 
 import rclpy
-from rclpy.action import ActionClient
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
+from autocal_core.actions import SafeActionClient
 from calib_interfaces import action
 from calib_interfaces.msg import RawFrame, TableState
 
@@ -32,10 +32,10 @@ class RigClient:
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
         self.actions = {
-            "home": ActionClient(self.node, action.Home, "table/home"),
-            "move_to": ActionClient(self.node, action.MoveTo, "table/move_to"),
-            "rotate": ActionClient(self.node, action.Rotate, "table/rotate"),
-            "run_procedure": ActionClient(self.node, action.RunProcedure, "calibration/run_procedure"),
+            "home": SafeActionClient(self.node, action.Home, "table/home"),
+            "move_to": SafeActionClient(self.node, action.MoveTo, "table/move_to"),
+            "rotate": SafeActionClient(self.node, action.Rotate, "table/rotate"),
+            "run_procedure": SafeActionClient(self.node, action.RunProcedure, "calibration/run_procedure"),
         }
         self.stop_client = self.node.create_client(Trigger, "table/stop")
         self.table_state = None

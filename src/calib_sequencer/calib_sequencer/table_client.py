@@ -3,8 +3,9 @@
 import threading
 
 from calib_interfaces.action import Home, MoveTo, Rotate
-from rclpy.action import ActionClient
 from std_srvs.srv import Trigger
+
+from autocal_core.actions import SafeActionClient
 
 from calib_sequencer import parameters
 from calib_sequencer.run import GoalResult
@@ -71,12 +72,13 @@ class TableClient:
     """Sends the runner's table goals through the node's action clients; notify wakes the waiting run."""
 
     def __init__(self, node, callback_group, notify, closing=lambda: False):
+        # Goals go from the run's thread while the executor's threads take the answers: SafeActionClient.
         self.node = node
         self.notify = notify
         self.closing = closing
-        self.home_client = ActionClient(node, Home, "table/home", callback_group=callback_group)
-        self.move_client = ActionClient(node, MoveTo, "table/move_to", callback_group=callback_group)
-        self.rotate_client = ActionClient(node, Rotate, "table/rotate", callback_group=callback_group)
+        self.home_client = SafeActionClient(node, Home, "table/home", callback_group=callback_group)
+        self.move_client = SafeActionClient(node, MoveTo, "table/move_to", callback_group=callback_group)
+        self.rotate_client = SafeActionClient(node, Rotate, "table/rotate", callback_group=callback_group)
         self.stop_client = node.create_client(Trigger, "table/stop", callback_group=callback_group)
 
     def missing(self, timeout):
