@@ -16,6 +16,7 @@
   <exec_depend>calib_sequencer</exec_depend>
   <exec_depend>calib_solver</exec_depend>
   <exec_depend>rig_sim</exec_depend>
+  <exec_depend>imu_noise</exec_depend>
   <exec_depend>std_srvs</exec_depend>
 
   <test_depend>python3-pytest</test_depend>

@@ -17,6 +17,8 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>calib_interfaces</exec_depend>
   <exec_depend>calib_solver</exec_depend>
+  <!-- offline_recording: the simulator's unit written straight to a bag (rig_sim's ROS-free core) -->
+  <exec_depend>rig_sim</exec_depend>
   <exec_depend>rotary_table</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

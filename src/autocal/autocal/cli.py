@@ -5,7 +5,7 @@ import os
 import signal
 import sys
 
-from autocal import commands
+from autocal import commands, noise
 
 # The solver's methods (calib_solver.estimator.METHODS), named here so --help needs no numpy.
 METHOD_CHOICES = ("sensor_model", "correction")
@@ -58,6 +58,8 @@ def _parser():
     rec = sub.add_parser("recover", help="salvage a damaged or cut-short recording into a clean, indexed bag")
     rec.add_argument("run", metavar="RUN_OR_BAG")
     rec.add_argument("--out", metavar="DIR", help="bag directory to write (default: bag_recovered/ beside the bag)")
+
+    noise.add_parser(sub)
 
     val = sub.add_parser("validate", help="validate a procedure and print its planned duration")
     val.add_argument("procedure", metavar="PROCEDURE")

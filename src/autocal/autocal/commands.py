@@ -21,6 +21,9 @@ class UserError(RuntimeError):
 
 
 def run(args):
+    if args.command == "noise":
+        from autocal.noise import noise
+        return noise(args)
     handler = {"calibrate": calibrate, "up": up, "solve": solve, "recalibrate": recalibrate, "recover": recover,
                "validate": validate, "table": table, "live": live}[args.command]
     return handler(args)

@@ -32,7 +32,7 @@ _MODEL = {"range", "counts_per_unit", "noise_rms"}
 _DRAW = {"bias", "scale", "misalignment", "bias_tc", "scale_tc"}
 _SENSOR = {"kind", "model", "channels", "temperature", "temperature_offset_c", "mounting",
            "lever_arm_m", "bias", "scale", "misalignment", "noise_rms", "bias_tc", "scale_tc",
-           "bias_instability", "bias_random_walk", "g_sensitivity"}
+           "bias_instability", "bias_random_walk", "bias_flicker", "bias_flicker_band_s", "g_sensitivity"}
 
 
 class ErrorModelError(ValueError):
@@ -92,10 +92,16 @@ class SensorModel:
     scale_tc: np.ndarray       # relative scale change per degC
     instability_sigma: float   # first-order Gauss-Markov bias: steady sigma ...
     instability_tau_s: float   # ... and correlation time
-    random_walk: float         # bias random walk, unit per sqrt(s)
+    random_walk: np.ndarray    # bias (rate / acceleration) random walk per module axis, unit per sqrt(s)
     g_sensitivity: np.ndarray  # 3x3, gyro only: deg/s per g of specific force
     range: float
     lsb: float
+    flicker: np.ndarray = field(default_factory=lambda: np.zeros(3))  # IEEE 952 bias instability B per axis
+    flicker_band_s: tuple = (0.02, 1.0e5)                             # correlation times of its bank (rig_sim.flicker)
+
+    def white_density(self, rate_hz):
+        """White noise density per module axis (unit/sqrt(Hz)): per-sample noise and quantisation at the rate."""
+        return np.sqrt(self.noise_rms ** 2 + self.lsb ** 2 / 12.0) / np.sqrt(rate_hz)
 
     def sensitivity(self):
         """K (3x3, module axes in rows): raw = K x + b for x in unit axes."""
@@ -120,7 +126,8 @@ class SensorModel:
             "bias": lst(self.bias), "scale": lst(self.scale), "misalignment": lst(self.misalignment),
             "noise_rms": lst(self.noise_rms), "bias_tc": lst(self.bias_tc), "scale_tc": lst(self.scale_tc),
             "bias_instability": {"sigma": float(self.instability_sigma), "tau_s": float(self.instability_tau_s)},
-            "bias_random_walk": float(self.random_walk), "g_sensitivity": lst(self.g_sensitivity),
+            "bias_random_walk": lst(self.random_walk), "g_sensitivity": lst(self.g_sensitivity),
+            "bias_flicker": lst(self.flicker), "bias_flicker_band_s": [float(v) for v in self.flicker_band_s],
             "range": float(self.range), "lsb": float(self.lsb),
             "sensitivity": lst(self.sensitivity()),
         }
@@ -167,6 +174,26 @@ class ErrorModel:
         for name, triad in self.layout.triads.items():
             out[name] = {"kind": triad.kind, "units": UNITS[triad.kind],
                          "matrix": self.correction(name).round(12).tolist()}
+        return out
+
+    def truth_noise(self):
+        """The IEEE 952 terms of every modelled field, as fitted from an Allan deviation (layout units).
+
+        white_noise: N (unit/sqrt(Hz)), bias_instability: B (unit, the flicker bank's; the Gauss-Markov
+        bias is not part of it), random_walk: K (unit/sqrt(s)). The firmware's filter and decimation keep
+        the low-frequency density (unity gain at DC), so N is the internal samples' density.
+        """
+        names = self.layout.field_names
+        out = {}
+        for sensor in self.sensors.values():
+            density = sensor.white_density(self.firmware.internal_rate_hz)
+            for axis, index in sensor.channels:
+                out[names[index]] = {"white_noise": float(density[axis]),
+                                     "bias_instability": float(sensor.flicker[axis]),
+                                     "random_walk": float(sensor.random_walk[axis]),
+                                     "gauss_markov": {"sigma": float(sensor.instability_sigma),
+                                                      "tau_s": float(sensor.instability_tau_s)},
+                                     "unit": UNITS[sensor.kind]}
         return out
 
     def truth_parameters(self):
@@ -366,8 +393,16 @@ class _Builder:
             scale_tc=scale_tc if scale_tc is not None else self.vector(item["scale_tc"], f"{entry}.scale_tc", 3, -1.0, 1.0),
             instability_sigma=self.number(instability["sigma"], f"{entry}.bias_instability.sigma", 0, 1e3),
             instability_tau_s=self.number(instability["tau_s"], f"{entry}.bias_instability.tau_s", 0, 1e9, True),
-            random_walk=self.number(item.get("bias_random_walk", 0.0), f"{entry}.bias_random_walk", 0, 1e3),
-            g_sensitivity=g_sens, range=spec["range"], lsb=spec["lsb"])
+            random_walk=self.vector(item.get("bias_random_walk", 0.0), f"{entry}.bias_random_walk", 3, 0, 1e3),
+            g_sensitivity=g_sens, range=spec["range"], lsb=spec["lsb"],
+            flicker=self.vector(item.get("bias_flicker", 0.0), f"{entry}.bias_flicker", 3, 0, 1e3),
+            flicker_band_s=self.band(item.get("bias_flicker_band_s", [0.02, 1.0e5]), f"{entry}.bias_flicker_band_s"))
+
+    def band(self, value, entry):
+        low, high = self.vector(value, entry, 2, 1e-4, 1e9)
+        if not low < high:
+            self.fail(entry, f"{brief(value)} must be [shortest, longest] correlation time in s, shortest first")
+        return (float(low), float(high))
 
     def check_coverage(self, model):
         used = {}

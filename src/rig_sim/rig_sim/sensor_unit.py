@@ -84,7 +84,12 @@ class _Channels:
         self.reference_c = reference_c
         self.instability = sensor.instability_sigma
         self.tau = sensor.instability_tau_s
-        self.random_walk = sensor.random_walk
+        self.random_walk = sensor.random_walk[axes]
+        self.flicker = sensor.flicker[axes]
+        self.flicker_band_s = sensor.flicker_band_s
+        self.flicker_bank = None       # made by the unit (its rng, its frame interval)
+        self.flicker_block = -1        # the last frame-interval block the bank was stepped to
+        self.flicker_value = None
         self.gm_state = np.zeros(len(axes))
         self.rw_state = np.zeros(len(axes))
 
@@ -130,6 +135,12 @@ class SensorUnit:
     # -- signals ------------------------------------------------------------------------
     def true_inputs(self, times):
         """(specific force (n,3) g at the unit's origin, rate (n,3) deg/s, angular accel, rate without Earth)."""
+        if isinstance(self.table, StaticTable) and len(times) > 1:
+            # A standing table: the inputs of one instant hold for all (the offline recordings' hours).
+            return tuple(np.repeat(v[:1], len(times), axis=0) for v in self._true_inputs(np.asarray(times[:1])))
+        return self._true_inputs(times)
+
+    def _true_inputs(self, times):
         pi, vi, ai = self.table.axis_motion(self.inner_axis, times, physical=True)
         po, vo, ao = self.table.axis_motion(self.outer_axis, times, physical=True)
         return self.physics.inputs(*(np.asarray(x, dtype=float) for x in (pi, po, vi, vo, ai, ao)))
@@ -138,6 +149,7 @@ class SensorUnit:
         """Raw internal samples (n, fields) at the given times: what the firmware reads from the sensors."""
         times = np.asarray(times, dtype=float)
         n = len(times)
+        first_index = int(round((times[0] - self.start_time) * self.rate_hz)) if n else 0
         force, rate, angular_accel, motion_rate = self.true_inputs(times)
         temperature = self.model.temperature.at(times - self.start_time)
         out = np.zeros((n, self.field_count))
@@ -161,7 +173,9 @@ class SensorUnit:
                 drift, _ = lfilter([1.0], [1.0, -phi], w, axis=0, zi=(phi * ch.gm_state)[None, :])
                 ch.gm_state = drift[-1]
                 y += drift
-            if ch.random_walk > 0:
+            if np.any(ch.flicker > 0):
+                y += self._flicker(ch, first_index, n)
+            if np.any(ch.random_walk > 0):
                 steps = self.rng.standard_normal((n, len(ch.fields))) * ch.random_walk * np.sqrt(dt)
                 walk = ch.rw_state + np.cumsum(steps, axis=0)
                 ch.rw_state = walk[-1]
@@ -173,6 +187,22 @@ class SensorUnit:
         for index, offset in self.temperature_fields:
             out[:, index] = temperature + offset
         return out
+
+    def _flicker(self, ch, first_index, n):
+        """The flicker bias of n internal samples from first_index: the bank is stepped once per frame interval
+        (its fastest process is far slower than the internal rate) and held over the interval's samples."""
+        from rig_sim.flicker import FlickerBank
+        hold = self.decimation
+        if ch.flicker_bank is None:
+            ch.flicker_bank = FlickerBank(ch.flicker, hold / self.rate_hz, self.rng, ch.flicker_band_s)
+        blocks = (first_index + np.arange(n)) // hold
+        last = int(blocks[-1])
+        if last > ch.flicker_block:
+            fresh = ch.flicker_bank.step(last - ch.flicker_block)
+            values = fresh if ch.flicker_value is None else np.vstack([ch.flicker_value[-1:], fresh])
+            base = ch.flicker_block + 1 if ch.flicker_value is None else ch.flicker_block
+            ch.flicker_value, ch.flicker_base, ch.flicker_block = values, base, last
+        return ch.flicker_value[np.clip(blocks - ch.flicker_base, 0, len(ch.flicker_value) - 1)]
 
     def frames(self, count):
         """The next `count` frames: (counters (count,), values (count, fields) float32)."""
@@ -358,6 +388,7 @@ class SensorUnitEmulator(PtyEmulator):
                         "outer_axis": unit.outer_axis},
             "link_faults": asdict(self.faults),
             "triads": model.truth_triads(),
+            "noise": model.truth_noise(),
             "parameters": model.truth_parameters(),
             "faults": faults,
             "fault_log": log,
