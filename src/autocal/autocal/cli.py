@@ -54,6 +54,10 @@ def _parser():
     recal.add_argument("--heading", type=float, metavar="DEG")
     recal.add_argument("--g-sensitivity", action="store_true", help="fit the gyros' sensitivity to acceleration")
     recal.add_argument("--temperature", action="store_true", help="fit a linear temperature term of bias")
+    recal.add_argument("--table-free", action="store_true",
+                       help="from the recording's static poses alone (|a| = g, gyro integrated between poses), "
+                            "without the table's references (default out: RUN/table_free)")
+    recal.add_argument("--topic", action="append", metavar="T", help="with --table-free: a sensor_msgs/Imu topic")
 
     rec = sub.add_parser("recover", help="salvage a damaged or cut-short recording into a clean, indexed bag")
     rec.add_argument("run", metavar="RUN_OR_BAG")

@@ -24,6 +24,9 @@ def run(args):
     if args.command == "noise":
         from autocal.noise import noise
         return noise(args)
+    if args.command == "recalibrate" and getattr(args, "table_free", False):
+        from autocal.table_free import recalibrate_table_free
+        return recalibrate_table_free(args)
     handler = {"calibrate": calibrate, "up": up, "solve": solve, "recalibrate": recalibrate, "recover": recover,
                "validate": validate, "table": table, "live": live}[args.command]
     return handler(args)

@@ -89,14 +89,17 @@ class _FrameCdr:
 
 
 def write_recording(out_dir, duration_s, error_model_file=None, layout_file=None, seed=0, pose=(0.0, 0.0),
-                    latitude_deg=49.2, heading_deg=0.0, progress=None):
-    """Writes RUN/bag/ and RUN/sim_truth.yaml for duration_s of frames at a standing pose; returns the run path."""
+                    latitude_deg=49.2, heading_deg=0.0, progress=None, table=None):
+    """Writes RUN/bag/ and RUN/sim_truth.yaml for duration_s of frames; returns the run path.
+
+    table: the motion source (anything with axis_motion, e.g. rig_sim.tumble.TumbledTable); default the
+    table standing at pose."""
     from calib_sequencer.recorder import Recorder
 
     out_dir = pathlib.Path(out_dir)
     layout = load_layout(layout_file or default_layout_file())
     model = load_error_model(error_model_file or default_error_model(), layout, seed)
-    unit = SensorUnit(layout, model, StaticTable(*pose), latitude_deg=latitude_deg, heading_deg=heading_deg,
+    unit = SensorUnit(layout, model, table if table is not None else StaticTable(*pose), latitude_deg=latitude_deg, heading_deg=heading_deg,
                       seed=seed, start_time=0.0)
     frame_rate = unit.rate_hz / unit.decimation
     total = int(round(duration_s * frame_rate))
@@ -133,6 +136,30 @@ def write_recording(out_dir, duration_s, error_model_file=None, layout_file=None
     return out_dir
 
 
+def write_tumbled(out_dir, poses=36, seed=0, error_model_file=None, layout_file=None, hold_s=4.0,
+                  peak_rate_deg_s=40.0, rest_s=15.0):
+    """A hand-tumbled recording for the table-free calibration: a rest, then `poses` random orientations.
+    The poses (the references) go only into the truth file, never into the bag."""
+    from rig_sim.tumble import TumbledTable, random_poses
+
+    table = TumbledTable(random_poses(poses, seed), hold_s, peak_rate_deg_s, rest_s)
+    run = write_recording(out_dir, table.duration_s, error_model_file or _scc4_error_model(), layout_file, seed,
+                          table=table)
+    truth_path = run / "sim_truth.yaml"
+    truth = yaml.safe_load(truth_path.read_text())
+    truth["tumble"] = {"poses": table.poses.tolist(), "static_spans_s": [[float(a), float(b)] for a, b in table.static_spans()]}
+    truth_path.write_text(yaml.safe_dump(truth, sort_keys=False, width=120, default_flow_style=None))
+    return run
+
+
+def _scc4_error_model():
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        return pathlib.Path(get_package_share_directory("rig_sim"), "config", "error_model_scc4.yaml")
+    except (ImportError, LookupError):
+        return pathlib.Path(__file__).resolve().parents[2] / "rig_sim" / "config" / "error_model_scc4.yaml"
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(prog="python -m calib_sequencer.offline_recording", description=__doc__.splitlines()[0])
     parser.add_argument("--duration", required=True, metavar="D", help="3h, 90m, 600s or seconds")
@@ -141,11 +168,17 @@ def main(argv=None):
     parser.add_argument("--layout", metavar="F", help="layout (default: scc4)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--pose", type=float, nargs=2, default=(0.0, 0.0), metavar=("IA", "OA"))
+    parser.add_argument("--tumble", type=int, metavar="POSES",
+                        help="instead of standing: a rest, then POSES random orientations held 4 s each "
+                             "(error model default: scc4's; --duration is ignored)")
     args = parser.parse_args(argv)
     try:
         duration = parse_duration(args.duration)
         started = time.monotonic()
-        write_recording(args.out, duration, args.error_model, args.layout, args.seed, tuple(args.pose))
+        if args.tumble:
+            write_tumbled(args.out, args.tumble, args.seed, args.error_model, args.layout)
+        else:
+            write_recording(args.out, duration, args.error_model, args.layout, args.seed, tuple(args.pose))
     except (ValueError, OSError) as exc:
         print(f"offline_recording: {exc}", file=sys.stderr)
         return 2
