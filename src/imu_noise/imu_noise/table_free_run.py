@@ -39,6 +39,14 @@ def _read_all(path, topics):
     return streams, {t: np.vstack(v) for t, v in parts.items()}, reader
 
 
+def _axis_residuals(fit, values, columns, found, gravity):
+    if fit.kind == "gyro":
+        return np.asarray(fit.residuals, dtype=float).reshape(-1, 3)
+    means = np.array([values[s:e, columns].mean(axis=0) for s, e in found])
+    true = _accel_true(fit.params, means)
+    return true - gravity * true / np.linalg.norm(true, axis=1)[:, None]
+
+
 def table_free_calibration(path, topics=None, gravity=1.0, k=None, unit=""):
     """The TableFreeResult of a recording (run directory, bag or .mcap); raises TableFreeError, RecordingError."""
     streams, data, reader = _read_all(path, topics)
@@ -78,13 +86,16 @@ def table_free_calibration(path, topics=None, gravity=1.0, k=None, unit=""):
             fits[gyro_group] = fit
     triads = {}
     for name, fit in fits.items():
-        residuals = np.asarray(fit.residuals, dtype=float)
+        residuals = _axis_residuals(fit, values, cols(name), found, gravity)
         triads[name] = TriadCalibration(fit.kind, fit.matrix, fit={
             "method": "table_free",
             "bias": fit.bias.tolist(), "bias_sigma": np.nan_to_num(fit.bias_sigma, nan=0.0).tolist(),
             "gain": fit.gain().tolist(), "parameters": fit.params.tolist(), "sigmas": fit.sigmas.tolist(),
-            "poses": fit.poses, "rms_residual": fit.rms,
-            "max_abs_residual": float(np.max(np.abs(residuals))) if residuals.size else 0.0,
+            "poses": fit.poses, "fit_rms": fit.rms,
+            # Per axis: accel, true - g u at every pose (u its direction), g; gyro, the gravity direction
+            # predicted by the integration minus the measured one (unit vector).
+            "rms_residual": np.sqrt(np.mean(residuals ** 2, axis=0)).tolist(),
+            "max_abs_residual": np.max(np.abs(residuals), axis=0).tolist(),
             "frame": "the accelerometer's own (Tedaldi 2014): x along its x axis, y in its x-y plane"})
     calibration = Calibration(triads, unit=unit, run=str(reader.bag),
                               procedure={"name": "table_free", "sha256": ""},
