@@ -44,11 +44,14 @@ def main():
         t = time.perf_counter()
         proc = subprocess.run(["autocal", "noise", str(run), "--out", str(base / "noise")], capture_output=True, text=True)
         wall = time.perf_counter() - t
-        peak_mib = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
+        usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+        peak_mib, cpu = usage.ru_maxrss / 1024.0, usage.ru_utime + usage.ru_stime
         if proc.returncode != 0:
             print(proc.stdout, proc.stderr)
             return 1
-        print(f"autocal noise: {wall:.1f} s wall, peak RSS {peak_mib:.0f} MiB (targets < 30 s, < 1024 MiB)")
+        load = open("/proc/loadavg").read().split()[0]
+        print(f"autocal noise: {wall:.1f} s wall ({cpu:.1f} s CPU, load average {load}), peak RSS {peak_mib:.0f} MiB "
+              f"(targets < 30 s, < 1024 MiB)")
         noise = yaml.safe_load((base / "noise" / "noise.yaml").read_text())
         truth = yaml.safe_load((run / "sim_truth.yaml").read_text())["noise"]
         worst = {k: (0.0, "") for k in TERMS}

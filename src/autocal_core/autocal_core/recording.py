@@ -167,13 +167,48 @@ def _decompress(chunk):
     return None
 
 
-def _chunk_content(chunk):
-    """The schemas, channels and messages of a chunk, or None when its data is damaged."""
+@dataclasses.dataclass
+class MessageBatch:
+    """The messages of one intact chunk holding only messages of one length (`Reader.records(batches=True)`):
+    arrays instead of a Python object per message, for hours of fixed-size samples."""
+
+    channel_ids: np.ndarray      # uint16 per message
+    log_times: np.ndarray        # int64 ns per message
+    data: np.ndarray             # (messages, length) uint8: each message's payload (its CDR)
+
+    def select(self, mask):
+        return MessageBatch(self.channel_ids[mask], self.log_times[mask], self.data[mask])
+
+
+def _uniform_messages(data):
+    """The MessageBatch of a chunk's records when they are all messages of one length, else None."""
+    if len(data) < 9 + 22 or data[0] != 0x05:
+        return None
+    length = struct.unpack_from("<Q", data, 1)[0]
+    size = 9 + length
+    if length < 22 or len(data) % size:
+        return None
+    rows = np.frombuffer(data, np.uint8).reshape(-1, size)
+    if not (rows[:, 0] == 0x05).all() or not (rows[:, 1:9].copy().view("<u8")[:, 0] == length).all():
+        return None
+    # Message body: channel_id u16, sequence u32, log_time u64, publish_time u64, data.
+    return MessageBatch(rows[:, 9:11].copy().view("<u2")[:, 0], rows[:, 15:23].copy().view("<u8")[:, 0].astype(np.int64),
+                        rows[:, 31:])
+
+
+def _chunk_content(chunk, batches=False):
+    """The schemas, channels and messages of a chunk, or None when its data is damaged.
+
+    batches: a chunk of messages of one length comes back as one MessageBatch."""
     data = _decompress(chunk)
     if data is None or len(data) != chunk.uncompressed_size:
         return None
     if chunk.uncompressed_crc != 0 and zlib.crc32(data) != chunk.uncompressed_crc:
         return None
+    if batches:
+        batch = _uniform_messages(data)
+        if batch is not None:
+            return [batch]
     out, pos, view = [], 0, memoryview(data)
     while pos < len(data):
         if pos + 9 > len(data):
@@ -330,15 +365,17 @@ class Reader:
         return opcode == METADATA and f.plausible_header(end)
 
     # The records ----------------------------------------------------------------------------------
-    def records(self) -> Iterator:
-        """Every intact Schema, Channel, Metadata and Message record (messages only of known channels), in file order."""
+    def records(self, batches=False) -> Iterator:
+        """Every intact Schema, Channel, Metadata and Message record (messages only of known channels), in file order.
+
+        batches: an intact chunk of messages of one length comes as one MessageBatch (same salvage)."""
         f = self._open()
         try:
-            yield from self._records(f)
+            yield from self._records(f, batches)
         finally:
             f.stream.close()
 
-    def _records(self, f):
+    def _records(self, f, batches=False):
         s = self.salvage
         self._summary = self._read_summary(f)
         s.indexed = self._summary is not None
@@ -360,7 +397,7 @@ class Reader:
             found = f.record_at(pos)
             content = None
             if found is not None and found[0] == CHUNK:
-                content = _chunk_content(found[1])
+                content = _chunk_content(found[1], batches)
             if found is None or (found[0] == CHUNK and content is None):
                 resume = self._resync(f, pos + 1)
                 if regions and regions[-1][1] == pos and regions[-1][3] is None:
@@ -374,7 +411,15 @@ class Reader:
                 times = []
                 for inner in content:
                     kind = type(inner).__name__
-                    if kind == "Message":
+                    if kind == "MessageBatch":
+                        known = np.isin(inner.channel_ids, np.fromiter(self.channels, dtype=np.int64))
+                        s.orphaned += int((~known).sum())
+                        if known.any():
+                            inner = inner if known.all() else inner.select(known)
+                            s.messages_kept += len(inner.log_times)
+                            times += [int(inner.log_times.min()), int(inner.log_times.max())]
+                            yield inner
+                    elif kind == "Message":
                         if inner.channel_id in self.channels:
                             s.messages_kept += 1
                             times.append(inner.log_time)

@@ -108,35 +108,72 @@ def blocks(path, topics=None):
 
     reader = Reader(path)
     factory = DecoderFactory()
-    streams, pending, decoders, shapes = {}, {}, {}, {}
+    streams, pending, counts, decoders, shapes = {}, {}, {}, {}, {}
     wanted = set(topics) if topics else None
     chosen = {}                     # channel id -> topic, or None (skipped)
-    for record in reader.records():
+
+    def topic_of(channel_id):
+        topic = chosen.get(channel_id, False)
+        if topic is False:
+            topic = chosen[channel_id] = _choose(reader, channel_id, wanted, streams)
+        if topic is not None and topic not in streams:
+            streams[topic] = _open_stream(reader, topic, parse_layout, LayoutError)
+            pending[topic], counts[topic] = [], 0
+            channel = reader.channels[channel_id]
+            decoders[topic] = factory.decoder_for(channel.message_encoding, reader.schemas[channel.schema_id])
+        return topic
+
+    def add(topic, piece, n):
+        pending[topic].append(piece)
+        counts[topic] += n
+        if counts[topic] >= BATCH:
+            out = _flush(streams[topic], pending[topic], decoders[topic], shapes)
+            pending[topic], counts[topic] = [], 0
+            return out
+        return None
+
+    for record in reader.records(batches=True):
         kind = type(record).__name__
+        if kind == "MessageBatch":
+            for channel_id in np.unique(record.channel_ids).tolist():
+                topic = topic_of(channel_id)
+                if topic is None:
+                    continue
+                part = record if len(np.unique(record.channel_ids)) == 1 else record.select(record.channel_ids == channel_id)
+                out = add(topic, (part.log_times, part.data), len(part.log_times))
+                if out is not None:
+                    yield out
+            continue
         if kind != "Message":
             continue
-        topic = chosen.get(record.channel_id, False)
-        if topic is False:
-            topic = chosen[record.channel_id] = _choose(reader, record.channel_id, wanted, streams)
+        topic = topic_of(record.channel_id)
         if topic is None:
             continue
-        if topic not in streams:
-            stream = _open_stream(reader, topic, parse_layout, LayoutError)
-            streams[topic] = stream
-            pending[topic] = []
-            channel = reader.channels[record.channel_id]
-            decoders[topic] = factory.decoder_for(channel.message_encoding, reader.schemas[channel.schema_id])
-        pending[topic].append((record.log_time, record.data))
-        if len(pending[topic]) >= BATCH:
-            yield from _flush(streams[topic], pending[topic], decoders[topic], shapes)
-            pending[topic] = []
-    for topic, items in pending.items():
-        if items:
-            yield from _flush(streams[topic], items, decoders[topic], shapes)
+        out = add(topic, (np.array([record.log_time], dtype=np.int64), [record.data]), 1)
+        if out is not None:
+            yield out
+    for topic, pieces in pending.items():
+        if pieces:
+            yield _flush(streams[topic], pieces, decoders[topic], shapes)
     if not streams:
         what = ", ".join(sorted(wanted)) if wanted else f"{RAW_FRAME_TOPIC} or a sensor_msgs/Imu topic"
         raise RecordingError(f"{reader.bag}: no messages of {what} in the recording")
     return streams, reader
+
+
+def _rows(pieces):
+    """(log times, rows (n, length) uint8) when every message has one length, else (log times, list of bytes)."""
+    times = np.concatenate([t for t, _ in pieces])
+    lengths = {(p.shape[1] if isinstance(p, np.ndarray) else len(p[0])) for _, p in pieces}
+    if len(lengths) == 1 and all(isinstance(p, np.ndarray) or len({len(d) for d in p}) == 1 for _, p in pieces):
+        length = lengths.pop()
+        rows = [p if isinstance(p, np.ndarray) else np.frombuffer(b"".join(p), np.uint8).reshape(-1, length)
+                for _, p in pieces]
+        return times, np.vstack(rows) if len(rows) > 1 else rows[0]
+    datas = []
+    for _, p in pieces:
+        datas += [bytes(r) for r in p] if isinstance(p, np.ndarray) else list(p)
+    return times, datas
 
 
 def _choose(reader, channel_id, wanted, streams):
@@ -171,31 +208,29 @@ def _open_stream(reader, topic, parse_layout, LayoutError):
     return raw_stream(layout)
 
 
-def _flush(stream, items, decode, shapes):
-    times = np.fromiter((t for t, _ in items), dtype=np.int64, count=len(items))
-    datas = [d for _, d in items]
-    lengths = {len(d) for d in datas}
+def _flush(stream, pieces, decode, shapes):
+    times, rows = _rows(pieces)
     if stream.kind == "imu":
-        values, stamps = _imu_values(datas, lengths, decode, shapes, stream)
+        values, stamps = _imu_values(rows, decode, shapes, stream)
     else:
-        values, stamps = _raw_values(datas, lengths, decode, shapes, stream)
+        values = _raw_values(rows, decode, shapes, stream)
         stamps = times
-    n = len(values)
     stream.first_ns = int(stamps[0]) if stream.first_ns is None else stream.first_ns
     stream.last_ns = int(stamps[-1])
-    stream.messages += n
-    yield stream, values, stamps
+    stream.messages += len(values)
+    return stream, values, stamps
 
 
-def _imu_values(datas, lengths, decode, shapes, stream):
-    key = (stream.topic, len(datas[0]))
+def _imu_values(rows, decode, shapes, stream):
+    first = bytes(rows[0]) if isinstance(rows, np.ndarray) else rows[0]
+    key = (stream.topic, len(first))
     batch = shapes.get(key)
     if batch is None:
-        batch = shapes[key] = _ImuBatch(decode, datas[0])
+        batch = shapes[key] = _ImuBatch(decode, first)
         stream.frame_id = batch.frame_id
-    if batch.ok and lengths == {batch.length}:
-        rows = np.frombuffer(b"".join(datas), np.uint8).reshape(len(datas), batch.length)
+    if batch.ok and isinstance(rows, np.ndarray) and rows.shape[1] == batch.length:
         return batch.values(rows)
+    datas = [bytes(r) for r in rows] if isinstance(rows, np.ndarray) else rows
     out, stamps = [], []
     for data in datas:       # mixed lengths (the frame_id changed) or big-endian CDR: one by one
         m = decode(data)
@@ -205,29 +240,29 @@ def _imu_values(datas, lengths, decode, shapes, stream):
     return np.array(out, dtype=float), np.array(stamps, dtype=np.int64)
 
 
-def _raw_values(datas, lengths, decode, shapes, stream):
+def _raw_values(rows, decode, shapes, stream):
     frames = shapes.get(stream.topic)
     if frames is None:
         frames = shapes[stream.topic] = RawFrameReader(decode)
-        frames.read(datas[0])
+        frames.read(bytes(rows[0]) if isinstance(rows, np.ndarray) else rows[0])
         names = frames.field_names
         missing = [a for a in stream.axes if a not in names]
         if missing:
             raise RecordingError(f"{stream.topic}: the raw frames lack the layout's fields {', '.join(missing)}")
         stream.columns = [names.index(a) for a in stream.axes]
-    rows = None
-    if len(lengths) == 1 and len(frames.shapes) == 1:
+    fast = None
+    if isinstance(rows, np.ndarray) and len(frames.shapes) == 1:
         names, start, values_at, count = next(iter(frames.shapes.values()))
-        length = len(datas[0])
-        if length >= values_at + 8 * count:
-            rows = np.frombuffer(b"".join(datas), np.uint8).reshape(len(datas), length)
-            if not (rows[:, start:start + len(names)] == np.frombuffer(names, np.uint8)).all():
-                rows = None
-    if rows is not None:
+        if rows.shape[1] >= values_at + 8 * count and \
+                (rows[:, start:start + len(names)] == np.frombuffer(names, np.uint8)).all():
+            fast = names, start, values_at, count
+    if fast is not None:
+        _, _, values_at, count = fast
         values = rows[:, values_at:values_at + 8 * count].copy().view("<f8")
-        counter_at = _align(16 + struct.unpack_from("<I", datas[0], 12)[0], 8)
+        counter_at = _align(16 + int(rows[0, 12:16].copy().view("<u4")[0]), 8)
         counters = rows[:, counter_at:counter_at + 8].copy().view("<u8")[:, 0].astype(np.int64)
     else:
+        datas = [bytes(r) for r in rows] if isinstance(rows, np.ndarray) else rows
         got = [frames.read(d) for d in datas]
         counters = np.array([g[0] for g in got], dtype=np.int64)
         values = np.frombuffer(b"".join(g[1] for g in got), "<f8").reshape(len(got), -1)
@@ -238,4 +273,4 @@ def _raw_values(datas, lengths, decode, shapes, stream):
     stream.counter_last = int(counters[-1])
     out = values[:, stream.columns].astype(float)
     scale = np.array([G if k == "accel" else DEG for k in stream.kinds])
-    return out * scale, None
+    return out * scale

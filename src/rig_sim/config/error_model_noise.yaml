@@ -3,7 +3,7 @@
 # per axis well inside a 3 h recording: white noise (from noise_rms at the internal rate), bias
 # instability B as flicker noise (bias_flicker, unit; Allan deviation floor 0.664 B), and rate /
 # acceleration random walk K (bias_random_walk, unit/sqrt(s)). The noise crosses the floor near 0.3 s and
-# the walk near 3 s, so each term can be read within 10 % from 3 h (a noisy unit, on purpose). No Gauss-Markov bias here.
+# the walk near 1 s, so each term can be read within 10 % from 3 h (a noisy unit, on purpose). No Gauss-Markov bias here.
 format: autocal-error-model/1
 layout: [SCC4, SC4C]              # the layouts' frame_ids (scc4, scc4_crc: same sensors), checked at load
 firmware:                         # the BeagleBone's chain (docs/sensor-unit.md)
@@ -38,7 +38,7 @@ sensors:
     temperature_offset_c: 1.5     # self-heating of the module
     mounting: [+x, +y, +z]
     bias_flicker: 0.0052            # deg/s (19 deg/h)
-    bias_random_walk: 0.0035        # deg/s/sqrt(s)
+    bias_random_walk: 0.0060        # deg/s/sqrt(s)
   gyro2:
     kind: gyro
     model: SCC1300-D02
@@ -47,7 +47,7 @@ sensors:
     temperature_offset_c: 1.2
     mounting: [+y, -x, +z]
     bias_flicker: 0.0052            # deg/s (19 deg/h)
-    bias_random_walk: 0.0035        # deg/s/sqrt(s)
+    bias_random_walk: 0.0060        # deg/s/sqrt(s)
   gyro3:
     kind: gyro
     model: SCC1300-D04
@@ -56,7 +56,7 @@ sensors:
     temperature_offset_c: 1.8
     mounting: [+y, +z, +x]
     bias_flicker: 0.0122
-    bias_random_walk: 0.0081
+    bias_random_walk: 0.0140
   gyro4:
     kind: gyro
     model: SCC1300-D02
@@ -65,7 +65,7 @@ sensors:
     temperature_offset_c: 1.4
     mounting: [+z, +x, +y]
     bias_flicker: 0.0052            # deg/s (19 deg/h)
-    bias_random_walk: 0.0035        # deg/s/sqrt(s)
+    bias_random_walk: 0.0060        # deg/s/sqrt(s)
     # g_sensitivity: [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]   # deg/s per g, optional
   acc1:
     kind: accel
@@ -76,7 +76,7 @@ sensors:
     mounting: [+x, +y, +z]        # same module as gyro1
     lever_arm_m: [0.02, 0.02, 0.03]
     bias_flicker: 0.00026           # g
-    bias_random_walk: 0.000173      # g/sqrt(s)
+    bias_random_walk: 0.00030       # g/sqrt(s)
   acc2:
     kind: accel
     model: SCC1300-D02
@@ -86,7 +86,7 @@ sensors:
     mounting: [+y, -x, +z]        # a 90-degree turn about z
     lever_arm_m: [-0.02, 0.02, 0.03]
     bias_flicker: 0.00026           # g
-    bias_random_walk: 0.000173      # g/sqrt(s)
+    bias_random_walk: 0.00030       # g/sqrt(s)
   acc3:
     kind: accel
     model: SCC1300-D04
@@ -96,7 +96,7 @@ sensors:
     mounting: [+y, +z, +x]
     lever_arm_m: [-0.02, -0.02, 0.03]
     bias_flicker: 0.00044
-    bias_random_walk: 0.00029
+    bias_random_walk: 0.00050
   acc4:
     kind: accel
     model: SCC1300-D02
@@ -106,4 +106,4 @@ sensors:
     mounting: [+z, +x, +y]
     lever_arm_m: [0.02, -0.02, 0.03]
     bias_flicker: 0.00026           # g
-    bias_random_walk: 0.000173      # g/sqrt(s)
+    bias_random_walk: 0.00030       # g/sqrt(s)
