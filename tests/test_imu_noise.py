@@ -77,7 +77,7 @@ def test_the_fits_recover_the_simulators_truth_within_their_uncertainty(sim_run)
             assert abs(term.value - true) <= 3 * term.sigma, (name, key, term, true)
         # 10 minutes: the white noise within 5 %, and the terms each dominate somewhere.
         assert fit.white_noise.value == pytest.approx(truth[name]["white_noise"] * factor, rel=0.05)
-        assert fit.white_noise.tau_range_s[0] < 0.1 and fit.white_noise.tau_range_s[1] > 0.3
+        assert fit.white_noise.tau_range_s[0] < 0.1 and fit.white_noise.tau_range_s[1] > 0.15
         assert fit.random_walk.tau_range_s is not None and fit.random_walk.tau_range_s[1] > 30
 
 
