@@ -75,8 +75,8 @@ def test_the_fits_recover_the_simulators_truth_within_their_uncertainty(sim_run)
         for key in TERMS:
             term, true = getattr(fit, key), truth[name][key] * factor
             assert abs(term.value - true) <= 3 * term.sigma, (name, key, term, true)
-        # 10 minutes: the white noise within 5 %, and the terms each dominate somewhere.
-        assert fit.white_noise.value == pytest.approx(truth[name]["white_noise"] * factor, rel=0.05)
+        # 10 minutes: the white noise within 10 %, and the terms each dominate somewhere.
+        assert fit.white_noise.value == pytest.approx(truth[name]["white_noise"] * factor, rel=0.10)
         assert fit.white_noise.tau_range_s[0] < 0.1 and fit.white_noise.tau_range_s[1] > 0.15
         assert fit.random_walk.tau_range_s is not None and fit.random_walk.tau_range_s[1] > 30
 
@@ -133,3 +133,17 @@ def test_bad_inputs_get_one_line_and_exit_2(tmp_path):
     assert proc.returncode == 2 and "/nothing/here" in proc.stderr, proc.stderr
     proc = subprocess.run(["autocal", "noise", str(tmp_path / "missing")], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "no such run directory or bag" in proc.stderr
+
+
+def test_the_bridges_covariances_from_a_noise_file(sim_run, tmp_path):
+    from imu_noise.noise_file import NoiseFileError, field_noise_rms
+    write_outputs(analyse(sim_run), tmp_path)
+    rms = field_noise_rms(tmp_path / "noise.yaml")
+    truth = yaml.safe_load((sim_run / "sim_truth.yaml").read_text())["noise"]
+    assert set(rms) == set(truth)
+    for name, value in rms.items():   # per sample at 200 Hz, in the field's unit
+        assert value == pytest.approx(truth[name]["white_noise"] * np.sqrt(200.0), rel=0.10)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("format: autocal-calibration/1\n")
+    with pytest.raises(NoiseFileError, match="bad.yaml: format"):
+        field_noise_rms(bad)

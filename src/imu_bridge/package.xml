@@ -8,6 +8,8 @@
   <license>MIT</license>
 
   <exec_depend>autocal_core</exec_depend>
+  <!-- noise_file: imu_noise's reader of noise.yaml (a ROS-free module) -->
+  <exec_depend>imu_noise</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>

@@ -29,6 +29,9 @@ def _parser():
     cal.add_argument("--out", metavar="DIR", help="root of the run directories (default: ./runs)")
     cal.add_argument("--unit", metavar="NAME", help="name of the unit under calibration (default: sim or unit)")
     cal.add_argument("--seed", type=int, help="simulated rig: seed of the error model and the noise")
+    cal.add_argument("--table-free", action="store_true",
+                     help="the table_free procedure (36 random orientations; default --procedure), then the "
+                          "table-free calibration of the run beside the table method's")
 
     up = sub.add_parser("up", help="start the rig's node graph and keep it running (for table/live)")
     where = up.add_mutually_exclusive_group()

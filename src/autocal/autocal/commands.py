@@ -24,6 +24,9 @@ def run(args):
     if args.command == "noise":
         from autocal.noise import noise
         return noise(args)
+    if args.command == "calibrate" and getattr(args, "table_free", False):
+        from autocal.table_free import calibrate_table_free
+        return calibrate_table_free(args)
     if args.command == "recalibrate" and getattr(args, "table_free", False):
         from autocal.table_free import recalibrate_table_free
         return recalibrate_table_free(args)

@@ -11,6 +11,7 @@ imu_bridge:
     accel_noise_g: 0.003     # g RMS (old name accel_noise: read this release only)
     gyro_noise_deg_s: 0.06   # deg/s RMS (old name gyro_noise: read this release only)
     sensor_noise: ["gyro3=0.14", "acc3=0.005"]
+    noise_file: ""           # a noise.yaml of `autocal noise RUN`: each field's measured noise, ahead of the figures above
     reconnect_min_s: 0.2
     reconnect_max_s: 5.0
     confirm_silence_s: 0.0005  # a frame followed by this much silence has its length proven

@@ -49,6 +49,8 @@ PARAMS = (
     Param("gyro_noise_deg_s", 0.06, "gyro noise, deg/s RMS per sample (covariance diagonal)", (0.0, 100.0),
           old="gyro_noise"),
     Param("sensor_noise", [""], "per-sensor noise overrides, 'sensor=rms' in the field's units"),
+    Param("noise_file", "", "noise.yaml of autocal noise: each field's measured white noise per sample for the "
+          "covariances (before sensor_noise and the *_noise_* figures); empty: none"),
     Param("reconnect_min_s", 0.2, "first back-off before reopening a lost port, s", (0.01, 10.0)),
     Param("reconnect_max_s", 5.0, "longest back-off before reopening a lost port, s", (0.01, 60.0)),
     Param("confirm_silence_s", 0.0005, "silence after a frame that proves its length when no next header "
@@ -175,7 +177,15 @@ class ImuBridge(Node):
         for name in by_sensor.keys() - sensors:
             self.get_logger().error(f"parameter sensor_noise: {name!r} is not a sensor of the layout "
                                     f"({', '.join(sorted(sensors))}); ignored")
-        return [by_sensor.get(f.sensor, by_kind.get(f.kind, 0.0)) for f in self.layout.fields]
+        measured = {}
+        if p["noise_file"]:
+            from imu_noise.noise_file import NoiseFileError, field_noise_rms
+            try:
+                measured = field_noise_rms(p["noise_file"])
+                self.get_logger().info(f"covariances from {p['noise_file']} ({len(measured)} fields)")
+            except NoiseFileError as exc:
+                self.get_logger().error(f"parameter noise_file: {exc}; the configured noise figures are used")
+        return [measured.get(f.name, by_sensor.get(f.sensor, by_kind.get(f.kind, 0.0))) for f in self.layout.fields]
 
     # --- publishers ---------------------------------------------------------------------------------
     def _build_streams(self, p, qos):

@@ -1,8 +1,9 @@
 """Static detection from raw data alone: a variance detector on the accelerometer with an automatically chosen threshold (as imu_tk does).
 
 The score of a sample is the norm of the three accelerometer axes' variances over a centred window
-(window_s); a sample is static when the score is below k times the score of the initial rest (the first
-init_s seconds, which must be still). `choose_threshold` tries k = 1 .. 10 and keeps the one whose static
+(window_s); a sample is static when the score is below k times the score at rest: the 10th percentile of
+the recording's scores (imu_tk takes the initial rest's; a run on the table starts with HOME, moving, so
+the quietest tenth of the recording stands in for it: at least that much of any calibration is at rest). `choose_threshold` tries k = 1 .. 10 and keeps the one whose static
 intervals give the smallest accelerometer calibration residual (imu_noise.table_free). See docs/noise.md.
 """
 
@@ -42,9 +43,8 @@ def intervals(static, rate_hz, min_s=MIN_STATIC_S):
 
 
 def init_score(score, rate_hz, init_s=INIT_S):
-    """The score of the initial rest: its median over the first init_s seconds."""
-    n = max(3, min(len(score), int(init_s * rate_hz)))
-    return float(np.median(score[:n]))
+    """The score at rest: the 10th percentile of the scores (not below the median of a still recording's)."""
+    return float(np.percentile(score, 10))
 
 
 def static_intervals(accel, rate_hz, k=None, window_s=WINDOW_S, init_s=INIT_S, min_s=MIN_STATIC_S):

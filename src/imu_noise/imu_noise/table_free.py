@@ -2,7 +2,7 @@
 
 Accelerometer: true = T K (raw - b), T = [[1, -a_yz, a_zy], [0, 1, -a_zx], [0, 0, 1]] (its frame is the
 accelerometer's own, x along its x-axis), K = diag(s), 9 parameters from the static intervals' means by
-scipy.optimize.least_squares on |true| - g. Gyro: bias b_g from the initial rest, then true = G (raw - b_g)
+scipy.optimize.least_squares on |true| - g. Gyro: bias b_g from the longest rest, then true = G (raw - b_g)
 with G a full 3x3 (scale, misalignment and the turn into the accelerometer's frame: a triad whose modules
 are mounted turned, as scc4's acc3 against gyro_hi, is found by starting from the best of the 24 axis
 permutations), fitted so that integrating the corrected rate from the middle of one static interval to
@@ -155,7 +155,7 @@ def fit_gyroscope(gyro, accel_true_dirs, intervals, bias, rate_hz):
 
 def calibrate(accel, gyro, rate_hz, gravity=1.0, k=None):
     """(accel TriadFit, gyro TriadFit or None, intervals, k) from raw accel (g) and gyro (deg/s, or None)."""
-    from imu_noise.static import INIT_S, choose_threshold, variance_score
+    from imu_noise.static import choose_threshold, variance_score
 
     accel = np.asarray(accel, dtype=float)
     score = variance_score(accel, rate_hz)
@@ -168,7 +168,7 @@ def calibrate(accel, gyro, rate_hz, gravity=1.0, k=None):
     acc = fit_accelerometer(means, gravity)
     if gyro is None:
         return acc, None, found, k
-    rest = found[0] if found[0][0] < INIT_S * rate_hz else (0, int(INIT_S * rate_hz))
+    rest = max(found, key=lambda r: r[1] - r[0])      # the longest rest: the gyro's bias
     bias = np.asarray(gyro[rest[0]:rest[1]], dtype=float).mean(axis=0)
     dirs = _accel_true(acc.params, means)
     dirs /= np.linalg.norm(dirs, axis=1)[:, None]

@@ -79,10 +79,9 @@ def table_free_calibration(path, topics=None, gravity=1.0, k=None, unit=""):
             dirs = _accel_true(fa.params, means)
             dirs /= np.linalg.norm(dirs, axis=1)[:, None]
             g = values[:, cols(gyro_group)]
-            bias = g[found[0][0]:found[0][1]].mean(axis=0)
-            fit = fit_gyroscope(g, dirs, found, bias, rate)
-            n = found[0][1] - found[0][0]
-            fit.bias_sigma = g[found[0][0]:found[0][1]].std(axis=0) / np.sqrt(max(1, n))
+            a, b = max(found, key=lambda r: r[1] - r[0])
+            fit = fit_gyroscope(g, dirs, found, g[a:b].mean(axis=0), rate)
+            fit.bias_sigma = g[a:b].std(axis=0) / np.sqrt(max(1, b - a))
             fits[gyro_group] = fit
     triads = {}
     for name, fit in fits.items():

@@ -97,7 +97,7 @@ class SensorModel:
     range: float
     lsb: float
     flicker: np.ndarray = field(default_factory=lambda: np.zeros(3))  # IEEE 952 bias instability B per axis
-    flicker_band_s: tuple = (0.02, 1.0e5)                             # correlation times of its bank (rig_sim.flicker)
+    flicker_band_s: tuple = (0.005, 1.0e5)                            # correlation times of its bank (rig_sim.flicker)
 
     def white_density(self, rate_hz):
         """White noise density per module axis (unit/sqrt(Hz)): per-sample noise and quantisation at the rate."""
@@ -396,7 +396,7 @@ class _Builder:
             random_walk=self.vector(item.get("bias_random_walk", 0.0), f"{entry}.bias_random_walk", 3, 0, 1e3),
             g_sensitivity=g_sens, range=spec["range"], lsb=spec["lsb"],
             flicker=self.vector(item.get("bias_flicker", 0.0), f"{entry}.bias_flicker", 3, 0, 1e3),
-            flicker_band_s=self.band(item.get("bias_flicker_band_s", [0.02, 1.0e5]), f"{entry}.bias_flicker_band_s"))
+            flicker_band_s=self.band(item.get("bias_flicker_band_s", [0.005, 1.0e5]), f"{entry}.bias_flicker_band_s"))
 
     def band(self, value, entry):
         low, high = self.vector(value, entry, 2, 1e-4, 1e9)

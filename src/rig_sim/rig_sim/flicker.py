@@ -11,7 +11,7 @@ from scipy.signal import lfilter
 
 FLICKER = 0.664              # sqrt(2 ln 2 / pi): the ADEV floor of flicker noise per unit of B
 PER_DECADE = 2               # correlation times per decade of the band
-DEFAULT_BAND_S = (0.02, 1.0e5)
+DEFAULT_BAND_S = (0.005, 1.0e5)
 
 
 def correlation_times(band_s=DEFAULT_BAND_S):
