@@ -18,6 +18,8 @@
   <exec_depend>rig_sim</exec_depend>
   <exec_depend>imu_noise</exec_depend>
   <exec_depend>std_srvs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

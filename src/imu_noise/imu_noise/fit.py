@@ -68,7 +68,11 @@ def fit_channel(dev: AllanDeviation, c: int) -> NoiseFit:
     use = octave & (tau >= first) & (edf_white >= 2) & (adev > 0)
     t, y, ms = tau[use], adev[use] ** 2, dev.m[use]
     if len(t) < 3:
-        raise ValueError(f"{dev.names[c]}: too short a recording for a noise fit ({len(t)} usable taus)")
+        if not (slope <= 0).any():
+            raise ValueError(f"{dev.names[c]}: the deviation never falls with tau: not a recording at rest "
+                             f"(the noise needs the sensor still, e.g. the procedure noise.yaml)")
+        raise ValueError(f"{dev.names[c]}: too short a recording for a noise fit ({len(t)} usable taus from "
+                         f"{first:.3g} s on)")
     design = np.column_stack([1.0 / t, np.full(len(t), FLICKER ** 2), t / 3.0, 1.0 / t ** 2, -1.0 / t ** 2])
     model = y.copy()
     for _ in range(4):

@@ -74,7 +74,7 @@ def choose_threshold(accel, rate_hz, score=None, init_s=INIT_S, min_s=MIN_STATIC
         if best is None or fit.rms < best[0]:
             best = (fit.rms, k, found)
     if best is None:
-        raise ValueError("no threshold of 1 to 10 times the initial rest's variance gives 9 static intervals "
+        raise ValueError("no threshold of 1 to 10 times the score at rest gives 9 static intervals "
                          "(the recording must start at rest and hold >= 9 orientations)")
     return best[1], best[2]
 

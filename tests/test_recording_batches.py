@@ -8,7 +8,7 @@ import pytest
 
 from autocal_core.recording import Reader
 
-ROOT = pathlib.Path(__file__).resolve().parents[3]
+ROOT = pathlib.Path(__file__).resolve().parents[1]
 RUN = ROOT / "bags" / "sim_short_run"
 
 
