@@ -147,3 +147,23 @@ def test_the_bridges_covariances_from_a_noise_file(sim_run, tmp_path):
     bad.write_text("format: autocal-calibration/1\n")
     with pytest.raises(NoiseFileError, match="bad.yaml: format"):
         field_noise_rms(bad)
+
+
+def test_autocal_record_then_noise_on_the_simulated_rig(tmp_path):
+    proc = subprocess.run(["autocal", "record", "--sim", "--duration", "40s", "--out", str(tmp_path / "runs"),
+                           "--seed", "3"], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    (run,) = list((tmp_path / "runs").iterdir())
+    assert (run / "bag" / "bag_0.mcap").is_file()
+    proc = subprocess.run(["autocal", "noise", str(run)], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    noise = yaml.safe_load((run / "noise" / "noise.yaml").read_text())
+    truth = yaml.safe_load((run / "sim_truth.yaml").read_text())["noise"]
+    stream = noise["streams"]["/imu/raw_frame"]
+    assert stream["duration_s"] == pytest.approx(40.0, abs=3.0) and stream["rate_hz"] == pytest.approx(50.0, rel=0.01)
+    for group in stream["groups"].values():
+        for entry in group.values():
+            factor = G if entry["kind"] == "accel" else np.pi / 180
+            true = truth[entry["field"]]["white_noise"] * factor
+            # 40 s of the reference unit behind its 5 Hz filter: the white noise within 4 sigma.
+            assert abs(entry["white_noise"]["si"]["value"] - true) <= 4 * entry["white_noise"]["si"]["sigma"], entry

@@ -5,7 +5,7 @@ import os
 import signal
 import sys
 
-from autocal import commands, noise
+from autocal import commands, noise, record
 
 # The solver's methods (calib_solver.estimator.METHODS), named here so --help needs no numpy.
 METHOD_CHOICES = ("sensor_model", "correction")
@@ -67,6 +67,7 @@ def _parser():
     rec.add_argument("--out", metavar="DIR", help="bag directory to write (default: bag_recovered/ beside the bag)")
 
     noise.add_parser(sub)
+    record.add_parser(sub)
 
     val = sub.add_parser("validate", help="validate a procedure and print its planned duration")
     val.add_argument("procedure", metavar="PROCEDURE")

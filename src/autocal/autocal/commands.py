@@ -24,6 +24,9 @@ def run(args):
     if args.command == "noise":
         from autocal.noise import noise
         return noise(args)
+    if args.command == "record":
+        from autocal.record import record
+        return record(args)
     if args.command == "calibrate" and getattr(args, "table_free", False):
         from autocal.table_free import calibrate_table_free
         return calibrate_table_free(args)
@@ -270,6 +273,9 @@ def _report_run(result, rig_):
     if not result.success:
         print(f"autocal: calibration failed: {result.message}", file=sys.stderr)
         return 1
+    if not result.calibration_file:     # a procedure without observations (autocal record): the bag is the result
+        print(f"recording: {pathlib.Path(result.run_directory) / 'bag'}")
+        return 0
     cal = calibration_file.load(result.calibration_file)
     print(_residual_table(cal))
     if rig_.sim and rig_.truth_file.exists():
