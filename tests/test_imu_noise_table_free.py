@@ -79,3 +79,13 @@ def test_the_variance_detector_on_a_made_up_signal():
     assert found[0][0] == 0 and 940 <= found[0][1] <= 1000 and 1500 <= found[1][0] <= 1560 and found[1][1] == 3000
     with pytest.raises(ValueError, match="9 static intervals"):
         static_intervals(accel, rate)
+
+
+def test_the_windows_of_the_example_run_are_free_of_motion():
+    import pathlib
+    from imu_noise.static import window_motion
+    run = pathlib.Path(__file__).resolve().parents[1] / "bags" / "sim_short_run"
+    checked = window_motion(run)
+    assert [c[:2] for c in checked] == [(2, "STATIC"), (3, "STATIC"), (4, "ROTATE"), (5, "ROTATE"), (6, "ROTATE"),
+                                        (7, "STATIC"), (8, "STATIC"), (9, "ROTATE")]
+    assert not any(moved for *_, moved in checked) and all(ratio < 5 for _, _, ratio, _ in checked)

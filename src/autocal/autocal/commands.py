@@ -329,8 +329,22 @@ def solve(args):
     except observations.ObservationError as exc:
         raise UserError(str(exc)) from None
     print(report.residual_table(result.calibration))
+    _motion_check(run)
     print(f"calibration: {result.calibration_file}")
     return 0
+
+
+def _motion_check(run):
+    """One line: were the STATIC / ROTATE windows free of motion (imu_noise's variance detector)?"""
+    from imu_noise.static import window_motion
+    try:
+        checked = window_motion(run)
+    except Exception as exc:  # noqa: BLE001 - the check only informs; the calibration stands
+        print(f"autocal: motion check of the windows not done ({exc})", file=sys.stderr)
+        return
+    moved = [f"step {step} ({command}, {ratio:.0f} x the rest)" for step, command, ratio, flag in checked if flag]
+    print(f"windows free of motion: {len(checked) - len(moved)} of {len(checked)}"
+          + (f"; moved: {', '.join(moved)}" if moved else ""))
 
 
 def recalibrate(args):
@@ -351,8 +365,22 @@ def recalibrate(args):
     if result.salvage.damaged:
         print(f"autocal: {result.salvage.describe()}; what remains covers the procedure", file=sys.stderr)
     print(report.residual_table(result.calibration))
+    _motion_check(run)
     print(f"calibration: {result.calibration_file}")
     return 0
+
+
+def _motion_check(run):
+    """One line: were the STATIC / ROTATE windows free of motion (imu_noise's variance detector)?"""
+    from imu_noise.static import window_motion
+    try:
+        checked = window_motion(run)
+    except Exception as exc:  # noqa: BLE001 - the check only informs; the calibration stands
+        print(f"autocal: motion check of the windows not done ({exc})", file=sys.stderr)
+        return
+    moved = [f"step {step} ({command}, {ratio:.0f} x the rest)" for step, command, ratio, flag in checked if flag]
+    print(f"windows free of motion: {len(checked) - len(moved)} of {len(checked)}"
+          + (f"; moved: {', '.join(moved)}" if moved else ""))
 
 
 def recover(args):

@@ -87,3 +87,38 @@ def moving_windows(accel, rate_hz, windows, k=3.0, init=None):
     scores = [float(np.max(score[a:b])) if b > a else 0.0 for a, b in windows]
     base = init if init is not None else float(np.median([np.median(score[a:b]) for a, b in windows if b > a]))
     return [i for i, s in enumerate(scores) if s > k * base]
+
+
+def window_motion(run_path, k=10.0):
+    """[(step, command, score / rest score, moved)] for every STATIC and ROTATE window of an autocal run.
+
+    STATIC: the accelerometer's variance score (the first accel triad of the layout); ROTATE: the gyro's
+    (the first gyro triad), which a steady rotation keeps at its rest level. The rest: the 10th percentile
+    of the run's scores. moved: the window's largest score above k times the rest's."""
+    from autocal_core.recording import read_run
+
+    run = read_run(run_path)
+    if run.layout is None or not len(run.counters):
+        return []
+    names = run.field_names
+    rate = run.layout.rate_hz
+    out = []
+    triads = {kind: next((t for t in run.layout.triads.values() if t.kind == kind), None) for kind in ("accel", "gyro")}
+    data, rests = {}, {}
+    for kind, triad in triads.items():
+        if triad is not None:
+            data[kind] = run.values[:, [names.index(f) for f in triad.fields]]
+            rests[kind] = float(np.percentile(variance_score(data[kind], rate), 10))
+    for spec in run.windows:
+        kind = spec.get("kind")
+        if kind not in data or "first_counter" not in spec:
+            continue
+        inside = (run.counters >= spec["first_counter"]) & (run.counters <= spec["last_counter"])
+        if inside.sum() < 3:
+            continue
+        # The score from the window's own samples: the moves and ramps around it are not its motion.
+        score = variance_score(data[kind][inside], rate, min(WINDOW_S, inside.sum() / rate / 2))
+        rest = rests[kind]
+        ratio = float(score.max() / rest) if rest > 0 else float("inf")
+        out.append((int(spec.get("step", -1)), "STATIC" if kind == "accel" else "ROTATE", ratio, ratio > k))
+    return out
