@@ -5,7 +5,7 @@ import os
 import signal
 import sys
 
-from autocal import commands, console, store_commands, verify
+from autocal import commands, console, noise, record, store_commands, verify
 
 # The solver's methods (calib_solver.estimator.METHODS), named here so --help needs no numpy.
 METHOD_CHOICES = ("sensor_model", "correction")
@@ -40,6 +40,10 @@ def _parser():
     cal.add_argument("--seed", type=int, help="simulated rig: seed of the error model and the noise")
     store_commands.add_store_option(cal)
 
+    cal.add_argument("--table-free", action="store_true",
+                     help="the table_free procedure (36 random orientations; default --procedure), then the "
+                          "table-free calibration of the run beside the table method's")
+
     verify.add_parser(sub)
     store_commands.add_parsers(sub)
 
@@ -68,10 +72,17 @@ def _parser():
     recal.add_argument("--heading", type=float, metavar="DEG")
     recal.add_argument("--g-sensitivity", action="store_true", help="fit the gyros' sensitivity to acceleration")
     recal.add_argument("--temperature", action="store_true", help="fit a linear temperature term of bias")
+    recal.add_argument("--table-free", action="store_true",
+                       help="from the recording's static poses alone (|a| = g, gyro integrated between poses), "
+                            "without the table's references (default out: RUN/table_free)")
+    recal.add_argument("--topic", action="append", metavar="T", help="with --table-free: a sensor_msgs/Imu topic")
 
     rec = sub.add_parser("recover", help="salvage a damaged or cut-short recording into a clean, indexed bag")
     rec.add_argument("run", metavar="RUN_OR_BAG")
     rec.add_argument("--out", metavar="DIR", help="bag directory to write (default: bag_recovered/ beside the bag)")
+
+    noise.add_parser(sub)
+    record.add_parser(sub)
 
     val = sub.add_parser("validate", help="validate a procedure and print its planned duration")
     val.add_argument("procedure", metavar="PROCEDURE")

@@ -21,6 +21,18 @@ class UserError(RuntimeError):
 
 
 def run(args):
+    if args.command == "noise":
+        from autocal.noise import noise
+        return noise(args)
+    if args.command == "record":
+        from autocal.record import record
+        return record(args)
+    if args.command == "calibrate" and getattr(args, "table_free", False):
+        from autocal.table_free import calibrate_table_free
+        return calibrate_table_free(args)
+    if args.command == "recalibrate" and getattr(args, "table_free", False):
+        from autocal.table_free import recalibrate_table_free
+        return recalibrate_table_free(args)
     from autocal import store_commands, verify
     handler = {"calibrate": calibrate, "up": up, "solve": solve, "recalibrate": recalibrate, "recover": recover,
                "validate": validate, "plan": plan_procedure, "table": table, "live": live, "lab-profile": lab_profile,
@@ -321,6 +333,9 @@ def _report_run(result, rig_, plan=None, params=None, params_file=None):
     if not result.success:
         print(f"autocal: calibration failed: {result.message}", file=sys.stderr)
         return 1
+    if not result.calibration_file:     # a procedure without observations (autocal record): the bag is the result
+        print(f"recording: {pathlib.Path(result.run_directory) / 'bag'}")
+        return 0
     cal = calibration_file.load(result.calibration_file)
     print(_residual_table(cal))
     if rig_.sim and rig_.truth_file.exists():
@@ -388,8 +403,22 @@ def solve(args):
     except observations.ObservationError as exc:
         raise UserError(str(exc)) from None
     print(report.residual_table(result.calibration))
+    _motion_check(run)
     print(f"calibration: {result.calibration_file}")
     return 0
+
+
+def _motion_check(run):
+    """One line: were the STATIC / ROTATE windows free of motion (imu_noise's variance detector)?"""
+    from imu_noise.static import window_motion
+    try:
+        checked = window_motion(run)
+    except Exception as exc:  # noqa: BLE001 - the check only informs; the calibration stands
+        print(f"autocal: motion check of the windows not done ({exc})", file=sys.stderr)
+        return
+    moved = [f"step {step} ({command}, {ratio:.0f} x the rest)" for step, command, ratio, flag in checked if flag]
+    print(f"windows free of motion: {len(checked) - len(moved)} of {len(checked)}"
+          + (f"; moved: {', '.join(moved)}" if moved else ""))
 
 
 def recalibrate(args):
@@ -410,8 +439,22 @@ def recalibrate(args):
     if result.salvage.damaged:
         print(f"autocal: {result.salvage.describe()}; what remains covers the procedure", file=sys.stderr)
     print(report.residual_table(result.calibration))
+    _motion_check(run)
     print(f"calibration: {result.calibration_file}")
     return 0
+
+
+def _motion_check(run):
+    """One line: were the STATIC / ROTATE windows free of motion (imu_noise's variance detector)?"""
+    from imu_noise.static import window_motion
+    try:
+        checked = window_motion(run)
+    except Exception as exc:  # noqa: BLE001 - the check only informs; the calibration stands
+        print(f"autocal: motion check of the windows not done ({exc})", file=sys.stderr)
+        return
+    moved = [f"step {step} ({command}, {ratio:.0f} x the rest)" for step, command, ratio, flag in checked if flag]
+    print(f"windows free of motion: {len(checked) - len(moved)} of {len(checked)}"
+          + (f"; moved: {', '.join(moved)}" if moved else ""))
 
 
 def recover(args):
