@@ -251,7 +251,12 @@ def pooled_sem(observations, sem):
         groups.setdefault((o.samples, rate), []).append(k)
     out = sem.copy()
     for members in groups.values():
-        out[members] = np.sqrt(np.mean(sem[members] ** 2, axis=0))
+        # A window far noisier than its group's median (motion in it, a disturbance) is not alike: it keeps
+        # its own sem, and the others pool without it.
+        var = sem[members] ** 2
+        alike = var <= 9.0 * np.median(var, axis=0)
+        pooled = np.sqrt(np.sum(np.where(alike, var, 0.0), axis=0) / np.sum(alike, axis=0))
+        out[members] = np.where(alike, pooled, sem[members])
     return out
 
 

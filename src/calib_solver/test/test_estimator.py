@@ -220,11 +220,13 @@ def test_alike_windows_pool_their_sems_and_others_keep_theirs():
 
     def obs(samples, speed=None):
         return Observation(1, "gyro", "g", np.zeros(3), np.zeros(3), samples, samples / 50, speed=speed)
-    rows = [obs(50), obs(50), obs(250), obs(50, (20, 0)), obs(50, (0, -20)), obs(50, (40, 0))]
-    sem = np.array([[1.0, 2, 3], [3, 2, 1], [5, 5, 5], [2, 2, 2], [4, 4, 4], [7, 7, 7]])
+    rows = [obs(50), obs(50), obs(250), obs(50, (20, 0)), obs(50, (0, -20)), obs(50, (40, 0)),
+            obs(50), obs(50)]
+    sem = np.array([[1.0, 2, 3], [3, 2, 1], [5, 5, 5], [2, 2, 2], [4, 4, 4], [7, 7, 7], [2, 2, 2], [2, 2, 20]])
     out = pooled_sem(rows, sem)
-    np.testing.assert_allclose(out[:2], np.sqrt([[5, 4, 5]] * 2))            # 50 frames at rest
-    np.testing.assert_allclose(out[2:], [[5, 5, 5], [10 ** 0.5] * 3, [10 ** 0.5] * 3, [7, 7, 7]])
+    # 50 frames at rest: the last window's z is far noisier than the group's (motion in it): its own sem.
+    np.testing.assert_allclose(out[[0, 1, 6, 7]], [[4.5 ** 0.5, 2, (14 / 3) ** 0.5]] * 3 + [[4.5 ** 0.5, 2, 20]])
+    np.testing.assert_allclose(out[[2, 3, 4, 5]], [[5, 5, 5], [10 ** 0.5] * 3, [10 ** 0.5] * 3, [7, 7, 7]])
 
 
 def test_sigmas_of_a_minimal_set_with_estimated_sems_keep_normal_tails():
