@@ -1,10 +1,14 @@
 """The firmware core's per-tick work stays under 5 % of the 2 ms tick (callgrind instruction counts)."""
 
+import importlib.util
 import pathlib
-import sys
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "bench"))
-import firmware_callgrind as bench  # noqa: E402
+# The benchmark's module by its path: bench/ on sys.path would shadow packages by its files' names
+# (bench/imu_noise.py, bench/operator_console.py) for every test collected after this one.
+_spec = importlib.util.spec_from_file_location(
+    "firmware_callgrind", pathlib.Path(__file__).resolve().parents[1] / "bench" / "firmware_callgrind.py")
+bench = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(bench)
 
 
 def test_four_modules_read_filtered_compensated_fit_the_budget():
