@@ -167,3 +167,25 @@ def test_autocal_record_then_noise_on_the_simulated_rig(tmp_path):
             true = truth[entry["field"]]["white_noise"] * factor
             # 40 s of the reference unit behind its 5 Hz filter: the white noise within 4 sigma.
             assert abs(entry["white_noise"]["si"]["value"] - true) <= 4 * entry["white_noise"]["si"]["sigma"], entry
+
+
+def test_autocal_noise_puts_its_result_into_the_named_store(sim_run, tmp_path):
+    from autocal_store.store import Store
+    store = tmp_path / "lab.sqlite"
+    proc = subprocess.run(["autocal", "noise", str(sim_run), "--out", str(tmp_path / "out"), "--store", str(store),
+                           "--unit", "U9"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert f"stored: noise of unit U9 in {store}" in proc.stdout
+    record = Store(str(store)).latest("U9", "noise")
+    assert record is not None and record.kind == "noise"
+    truth = yaml.safe_load((sim_run / "sim_truth.yaml").read_text())["noise"]
+    stored = {t.name: t for t in record.triads}
+    assert {"acc1", "gyro_lo"} <= set(stored)
+    # In the triad's own units per sqrt(Hz), as the store's Kalibr export reads them: the truth's white noise.
+    for triad, field in (("acc1", "acc1.x"), ("gyro_lo", "gyro1.rate")):
+        p = stored[triad].parameters
+        assert p["noise_density"][0] == pytest.approx(truth[field]["white_noise"], rel=0.10), (triad, p)
+    # Without a unit the store is refused by name; without a store nothing is stored and nothing is asked.
+    proc = subprocess.run(["autocal", "noise", str(sim_run), "--out", str(tmp_path / "out2"), "--store", str(store)],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2 and "name it with --unit" in proc.stderr, proc.stderr

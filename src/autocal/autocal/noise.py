@@ -14,7 +14,65 @@ def add_parser(sub):
                             "frames, else every sensor_msgs/Imu topic)")
     noise.add_argument("--out", metavar="DIR", help="directory of noise.yaml, imu.yaml, noise.html "
                                                     "(default: RUN/noise, or beside the bag)")
+    noise.add_argument("--store", metavar="STORE", help="calibration store the result goes into (SQLite file or "
+                       "postgresql:// URL; default: $AUTOCAL_STORE; neither: not stored)")
+    noise.add_argument("--unit", metavar="NAME", help="the unit the recording is of, for the store (default: an "
+                       "autocal run's own, from its run.yaml)")
     return noise
+
+
+# Per-axis figures in the store, in the triad's units (g, deg/s) as its calibrations are: SI / factor.
+_STORED = {"white_noise": "noise_density", "bias_instability": "bias_instability", "random_walk": "random_walk"}
+_UNITS = {"accel": ("g", 9.80665), "gyro": ("deg/s", 3.141592653589793 / 180.0)}
+
+
+def store_triads(data):
+    """noise.yaml's data as the store's triads: {triad: {kind, units, noise_density: [x, y, z], ...}}.
+
+    An axis without a fit (too short a recording) is None in each list.
+    """
+    triads = {}
+    for stream in data["streams"].values():
+        for group, axes in stream["groups"].items():
+            kinds = {e["kind"] for e in axes.values()}
+            if len(kinds) != 1 or next(iter(kinds)) not in _UNITS or set(axes) != {"x", "y", "z"}:
+                continue
+            kind = next(iter(kinds))
+            units, factor = _UNITS[kind]
+            entry = {"kind": kind, "units": units, "rate_hz": stream["rate_hz"], "duration_s": stream["duration_s"]}
+            for term, key in _STORED.items():
+                entry[key] = [None if "error" in axes[a] else axes[a][term]["si"]["value"] / factor for a in "xyz"]
+                entry[f"{key}_sigma"] = [None if "error" in axes[a] else axes[a][term]["si"]["sigma"] / factor
+                                         for a in "xyz"]
+            triads.setdefault(group, entry)
+    return triads
+
+
+def _store(args, run, data):
+    """The result into the calibration store, when one is named (--store, AUTOCAL_STORE)."""
+    import datetime
+    import os
+
+    import yaml
+    if not (args.store or os.environ.get("AUTOCAL_STORE")):
+        return
+    from autocal_store.store import Store, StoreError, location
+    unit = args.unit
+    info = (run if run.is_dir() else run.parent) / "run.yaml"
+    if not unit and info.is_file():
+        unit = (yaml.safe_load(info.read_text()) or {}).get("unit")
+    if not unit:
+        raise UserError(f"{run}: no unit for the store: name it with --unit (the recording has no run.yaml)")
+    triads = store_triads(data)
+    if not triads:
+        raise UserError(f"{run}: no triad with a noise fit to store")
+    now = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+    try:
+        store = Store(location(args.store))
+        store.add_noise(unit, run.name, now, triads, run_directory=str(run.resolve()), document=data)
+    except StoreError as exc:
+        raise UserError(str(exc)) from None
+    print(f"stored: noise of unit {unit} in {store.where}")
 
 
 def _out_dir(run, out):
@@ -55,4 +113,5 @@ def noise(args):
                                   for k in ("white_noise", "bias_instability", "random_walk"))
                 print(f"  {group}.{axis} ({e['field']}): {terms}")
     print(f"wrote {', '.join(str(p) for p in written)} in {time.monotonic() - started:.1f} s")
+    _store(args, run, data)
     return 0
