@@ -52,3 +52,28 @@ def test_two_rigs_in_one_domain_calibrate_at_once_without_crosstalk(tmp_path):
         # Its calibration is that of its own simulated unit (its seed): the truth rule of the suite.
         z = _z_scores(run)
         assert z.size == 72 and np.sum(np.abs(z) > 3) <= 2 and np.all(np.abs(z) <= 4.5), np.round(z, 2)
+
+
+def test_the_console_of_a_rig_lives_in_its_namespace(ros_context, tmp_path):
+    from rclpy.node import Node
+
+    from rostest_support import wait_for
+    console = Command("console", "--attach", "--rig", "rig_c", "--http-port", 0, "--out", tmp_path / "runs",
+                      cwd=tmp_path)
+    probe = Node("rig_probe", context=ros_context)
+    try:
+        wait_for(lambda: "operator console at" in console.text, 120, message="the console's URL",
+                 interval=0.1)
+        wait_for(lambda: ("operator_console", "/rig_c") in probe.get_node_names_and_namespaces(), 60,
+                 message="the console node in /rig_c")
+        # It reads and commands that rig only: /rig_c/table/state, /rig_c/imu/raw_frame, /rig_c/table/stop.
+        topics = wait_for(lambda: {t for t, _ in probe.get_subscriber_names_and_types_by_node(
+            "operator_console", "/rig_c")} >= {"/rig_c/table/state", "/rig_c/imu/raw_frame", "/rig_c/diagnostics"}
+            and probe.get_subscriber_names_and_types_by_node("operator_console", "/rig_c"), 60,
+            message="the console's subscriptions")
+        assert not any(t in ("/table/state", "/imu/raw_frame") for t, _ in topics), topics
+        clients = {s for s, _ in probe.get_client_names_and_types_by_node("operator_console", "/rig_c")}
+        assert "/rig_c/table/stop" in clients, clients
+    finally:
+        probe.destroy_node()
+        console.kill()

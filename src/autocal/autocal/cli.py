@@ -6,16 +6,12 @@ import signal
 import sys
 
 from autocal import commands, console, noise, record, store_commands, verify
+from autocal.rig import add_rig_option
 
 # The solver's methods (calib_solver.estimator.METHODS), named here so --help needs no numpy.
 METHOD_CHOICES = ("sensor_model", "correction")
 METHOD_HELP = ("sensor_model: weighted least squares of the sensor model raw = S true + b (default); "
                "correction: the source's least squares of the correction true = M [raw; 1]")
-
-
-def _rig_option(parser):
-    parser.add_argument("--rig", metavar="NAME", help="the rig's namespace: its nodes, topics, services and actions "
-                        "under /NAME/ (default: none, the root namespace)")
 
 
 def _parser():
@@ -36,7 +32,7 @@ def _parser():
     cal.add_argument("--params", metavar="F", help="rig parameter file (default: the installed config/rig.yaml)")
     cal.add_argument("--out", metavar="DIR", help="root of the run directories (default: ./runs)")
     cal.add_argument("--unit", metavar="NAME", help="name of the unit under calibration (default: sim or unit)")
-    _rig_option(cal)
+    add_rig_option(cal)
     cal.add_argument("--seed", type=int, help="simulated rig: seed of the error model and the noise")
     store_commands.add_store_option(cal)
 
@@ -54,7 +50,7 @@ def _parser():
     up.add_argument("--table-port", metavar="P")
     up.add_argument("--layout", metavar="F")
     up.add_argument("--params", metavar="F")
-    _rig_option(up)
+    add_rig_option(up)
 
     solve = sub.add_parser("solve", help="the solver alone on an observation file")
     solve.add_argument("observations", metavar="OBSERVATIONS.csv")
@@ -100,7 +96,7 @@ def _parser():
                                                                          "(default: procedure.yaml)")
 
     table = sub.add_parser("table", help="manual controls of a running table node")
-    _rig_option(table)
+    add_rig_option(table)
     tsub = table.add_subparsers(dest="table_command", required=True, metavar="ACTION")
     tsub.add_parser("home", help="drive both axes to zero")
     move = tsub.add_parser("move", help="move to a pose")
@@ -124,7 +120,7 @@ def _parser():
     console.add_parser(sub)
 
     live = sub.add_parser("live", help="live view of the sensor fields marked show")
-    _rig_option(live)
+    add_rig_option(live)
     live.add_argument("--layout", metavar="F", help="layout file (default: the installed scc4 layout)")
     live.add_argument("--all", action="store_true", help="every field, not only those marked show")
     live.add_argument("--frames", type=int, metavar="N", help="print N frames, then end (default: until Ctrl-C)")

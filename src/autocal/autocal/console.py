@@ -31,6 +31,7 @@ def add_parser(sub):
     con.add_argument("--foxglove", action="store_true",
                      help="also serve the table state and the sensor frames to Foxglove on ws://127.0.0.1:8765")
     con.add_argument("--unit", metavar="NAME", help="name of the unit under calibration (default: sim or unit)")
+    rig.add_rig_option(con)
 
 
 def _wait_url(graph, url_file, alive):
@@ -63,7 +64,7 @@ def run(args):
         if args.layout:
             overrides["layout_file"] = str(commands._layout_path(args, params))
         env = dds_environment()
-        graph = Graph(params_file, work / "logs", env)
+        graph = Graph(params_file, work / "logs", env, commands._namespace(args))
         rig_ = None
 
         def alive():

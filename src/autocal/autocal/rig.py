@@ -34,6 +34,12 @@ def rig_namespace(name):
     return f"/{name}"
 
 
+def add_rig_option(parser):
+    """--rig NAME on a command that starts or reaches a rig's graph (docs/lab.md)."""
+    parser.add_argument("--rig", metavar="NAME", help="the rig's namespace: its nodes, topics, services and actions "
+                        "under /NAME/ (default: none, the root namespace)")
+
+
 def default_params_file():
     return pathlib.Path(get_package_share_directory("autocal"), "config", "rig.yaml")
 

@@ -22,6 +22,7 @@ def add_parser(sub):
     ver.add_argument("--out", metavar="DIR", help="root of the run directories (default: ./runs)")
     ver.add_argument("--seed", type=int, help="simulated rig: seed of the error model and the noise")
     store_commands.add_store_option(ver)
+    rig.add_rig_option(ver)
 
 
 def _error(message):

@@ -82,7 +82,7 @@ class ConsoleNode(Node):
                         "move_to": ActionClient(self, MoveTo, "table/move_to"),
                         "rotate": ActionClient(self, Rotate, "table/rotate"),
                         "run_procedure": ActionClient(self, RunProcedure, "calibration/run_procedure")}
-        self.params_client = self.create_client(GetParameters, "/rotary_table/get_parameters")
+        self.params_client = self.create_client(GetParameters, "rotary_table/get_parameters")
         self._limits_pending = False
         self.foxglove = None
         if p["foxglove"]:
@@ -95,7 +95,7 @@ class ConsoleNode(Node):
         self.frame_reader = FrameReader()
         self.create_subscription(RawFrame, "imu/raw_frame", self._on_frame,
                                  QoSProfile(depth=200, reliability=ReliabilityPolicy.BEST_EFFORT), raw=True)
-        self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 20)
+        self.create_subscription(DiagnosticArray, "diagnostics", self._on_diagnostics, 20)
         self.create_timer(2.0, self._ask_limits)
 
         token = None
