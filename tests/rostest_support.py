@@ -21,7 +21,8 @@ def free_domain():
 
     directory = pathlib.Path("/tmp/autocal-domains")
     directory.mkdir(exist_ok=True)
-    for domain in random.sample(range(1, 201), 200):
+    # 1..101 only: higher domains' DDS ports are in the ephemeral port range (tools/env.sh).
+    for domain in random.sample(range(1, 102), 101):
         handle = open(directory / f"{domain}.lock", "a")
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -30,7 +31,7 @@ def free_domain():
             continue
         _HELD_DOMAINS.append(handle)
         return domain
-    raise RuntimeError("no free ROS domain among 1..200")
+    raise RuntimeError("no free ROS domain among 1..101")
 
 
 def ros_environment(domain_id=None):

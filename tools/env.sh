@@ -17,13 +17,16 @@ export FASTDDS_DEFAULT_PROFILES_FILE="$FASTRTPS_DEFAULT_PROFILES_FILE"
 # Not ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: with it rmw_fastrtps opens sockets on every
 # interface despite the profile (seen with Jazzy's wheels); the profile alone keeps them on loopback.
 unset ROS_AUTOMATIC_DISCOVERY_RANGE ROS_STATIC_PEERS
-# A domain of this shell's own, unless the caller chose one: the first free one of 1..200 in a random
+# A domain of this shell's own, unless the caller chose one: the first free one of 1..101 in a random
 # order, held by a lock file for as long as this shell (or a process that inherited the lock) lives.
+# Not above 101: a domain's DDS ports (7400 + 250 x domain + ...) then fall into Linux's ephemeral port
+# range (32768..60999), where any process's outgoing socket may hold one; participants then went
+# undiscovered (two rigs in domains 131 and 174: a node missing for a whole run, a goal's answer lost).
 # ($$ % 100) gave two shells of one machine the same domain now and then, and a test's goals then
 # reached the table node of another run's graph.
 if [ -z "${ROS_DOMAIN_ID:-}" ]; then
     mkdir -p /tmp/autocal-domains
-    for _autocal_d in $(shuf -i 1-200); do
+    for _autocal_d in $(shuf -i 1-101); do
         exec {_autocal_fd}>>"/tmp/autocal-domains/$_autocal_d.lock"
         if flock -n "$_autocal_fd"; then
             export ROS_DOMAIN_ID=$_autocal_d

@@ -4,6 +4,7 @@ import threading
 import time
 
 import rclpy
+from rclpy.action.client import ClientGoalHandle
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -12,6 +13,10 @@ from std_srvs.srv import Trigger
 from autocal_core.actions import SafeActionClient
 from calib_interfaces import action
 from calib_interfaces.msg import RawFrame, TableState
+
+
+# How long a goal's answer may lag behind its first feedback before the answer counts as lost, s.
+GOAL_ANSWER_GRACE_S = 3.0
 
 
 class ClientError(RuntimeError):
@@ -80,8 +85,28 @@ class RigClient:
         if hasattr(goal, "client") and not goal.client:
             # A table goal names its sender: the table stops the goal should this process die.
             goal.client = self.node.get_fully_qualified_name()
-        future = client.send_goal_async(goal, feedback_callback=(lambda f: feedback(f.feedback)) if feedback else None)
-        handle = self.wait(future.done, timeout, f"{name}: the goal was not answered", alive)
+        goal_id = client._generate_random_uuid()
+        running = threading.Event()
+
+        def on_feedback(message):
+            running.set()
+            if feedback:
+                feedback(message.feedback)
+        future = client.send_goal_async(goal, feedback_callback=on_feedback, goal_uuid=goal_id)
+        self.wait(lambda: future.done() or running.is_set(), timeout, f"{name}: the goal was not answered", alive)
+        if not future.done():
+            # Feedback of this goal, but no answer yet: give the answer a moment (it may just be behind).
+            deadline = time.monotonic() + GOAL_ANSWER_GRACE_S
+            while not future.done() and time.monotonic() < deadline:
+                alive()
+                time.sleep(0.05)
+        if not future.done():
+            # The server runs the goal (its feedback comes) but its answer never came: seen with two rigs
+            # in one domain, 1 run in 4 (tests/test_lab_rigs.py). Most likely Fast DDS dropped the service
+            # response, sent before the server had matched this client's response reader. The goal is
+            # accepted: its result is asked for by its id.
+            response = client._action_type.Impl.SendGoalService.Response(accepted=True)
+            return ClientGoalHandle(client, goal_id, response)
         handle = future.result()
         if not handle.accepted:
             raise ClientError(f"{name}: the goal was rejected")
