@@ -444,19 +444,6 @@ def recalibrate(args):
     return 0
 
 
-def _motion_check(run):
-    """One line: were the STATIC / ROTATE windows free of motion (imu_noise's variance detector)?"""
-    from imu_noise.static import window_motion
-    try:
-        checked = window_motion(run)
-    except Exception as exc:  # noqa: BLE001 - the check only informs; the calibration stands
-        print(f"autocal: motion check of the windows not done ({exc})", file=sys.stderr)
-        return
-    moved = [f"step {step} ({command}, {ratio:.0f} x the rest)" for step, command, ratio, flag in checked if flag]
-    print(f"windows free of motion: {len(checked) - len(moved)} of {len(checked)}"
-          + (f"; moved: {', '.join(moved)}" if moved else ""))
-
-
 def recover(args):
     """A clean, indexed copy of a damaged recording: bag_recovered/ (MCAP + metadata.yaml) beside its bag."""
     from autocal_core.recording import RecordingError, find_bag

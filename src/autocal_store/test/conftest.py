@@ -27,7 +27,9 @@ def _as_postgres(*cmd, **kw):
 def pg_cluster():
     """The socket directory of a running throwaway PostgreSQL cluster."""
     if not (PG_BIN / "initdb").exists():
-        pytest.skip(f"PostgreSQL binaries missing ({PG_BIN}/initdb): apt-get install postgresql")
+        # tools/bootstrap.sh installs them: their absence is a broken workspace, not a test to skip.
+        pytest.fail(f"PostgreSQL binaries missing ({PG_BIN}/initdb): run tools/bootstrap.sh "
+                    f"(or apt-get install postgresql)")
     root = pathlib.Path(tempfile.mkdtemp(prefix="autocal-pg-"))
     started = False
     try:
