@@ -30,7 +30,7 @@ def main():
     from ament_index_python.packages import get_package_share_directory
     from autocal.graph import Graph, dds_environment
     from calib_interfaces.action import RunProcedure
-    from rclpy.action import ActionClient
+    from autocal_core.actions import SafeActionClient
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
@@ -77,7 +77,7 @@ def main():
         node = Node("calib_sequencer_bench", context=context)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
-        client = ActionClient(node, RunProcedure, "calibration/run_procedure")
+        client = SafeActionClient(node, RunProcedure, "calibration/run_procedure")
         if not client.wait_for_server(timeout_sec=60):
             raise SystemExit("calibration/run_procedure did not appear")
 

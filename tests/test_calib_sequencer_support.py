@@ -6,7 +6,7 @@ import time
 import rclpy
 from calib_interfaces.action import RunProcedure
 from calib_interfaces.msg import RawFrame, TableState
-from rclpy.action import ActionClient
+from autocal_core.actions import SafeActionClient
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -18,7 +18,7 @@ class RunClient:
 
     def __init__(self, context, name="calib_sequencer_test_client"):
         self.node = Node(name, context=context)
-        self.client = ActionClient(self.node, RunProcedure, "calibration/run_procedure")
+        self.client = SafeActionClient(self.node, RunProcedure, "calibration/run_procedure")
         self.feedback = []
         self.table_states = []
         self.frames = 0

@@ -23,7 +23,7 @@ class TableClient:
         from calib_interfaces.action import Home, MoveTo, Rotate
         from calib_interfaces.msg import TableState
         from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.action import ActionClient
+        from autocal_core.actions import SafeActionClient
         from rclpy.executors import MultiThreadedExecutor
         from rclpy.node import Node
         from sensor_msgs.msg import JointState
@@ -31,7 +31,7 @@ class TableClient:
 
         self.types = {"home": Home, "move_to": MoveTo, "rotate": Rotate}
         self.node = Node(f"table_client_{id(self)}", context=context)
-        self.clients = {kind: ActionClient(self.node, t, f"table/{kind}") for kind, t in self.types.items()}
+        self.clients = {kind: SafeActionClient(self.node, t, f"table/{kind}") for kind, t in self.types.items()}
         self.stop_client = self.node.create_client(Trigger, "table/stop")
         self.states, self.joints, self.diagnostics = [], [], []
         self.node.create_subscription(TableState, "table/state", self.states.append, 50)

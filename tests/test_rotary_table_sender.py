@@ -20,7 +20,7 @@ def _sender(named, namespace):
     """The goal's sender: homes the table, then a rotate goal until cancelled, named in client or not."""
     import rclpy
     from calib_interfaces.action import Home, Rotate
-    from rclpy.action import ActionClient
+    from autocal_core.actions import SafeActionClient
     from rclpy.node import Node
 
     rclpy.init()
@@ -28,7 +28,7 @@ def _sender(named, namespace):
     name = node.get_fully_qualified_name() if named else ""
 
     def run(action_type, goal, what):
-        client = ActionClient(node, action_type, f"table/{what}")
+        client = SafeActionClient(node, action_type, f"table/{what}")
         if not client.wait_for_server(timeout_sec=30.0):
             raise SystemExit(f"no table/{what} server")
         future = client.send_goal_async(goal)

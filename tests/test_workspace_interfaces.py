@@ -3,7 +3,7 @@
 import sys
 
 import pytest
-from rclpy.action import ActionClient
+from autocal_core.actions import SafeActionClient
 
 from calib_interfaces import action, msg, srv
 from rostest_support import ROOT, wait_for
@@ -87,7 +87,7 @@ def test_solve_service_round_trip(echo, client_node):
 def test_actions_round_trip(echo, client_node, goal, check):
     action_type = {action.Home.Goal: action.Home, action.MoveTo.Goal: action.MoveTo,
                    action.Rotate.Goal: action.Rotate, action.RunProcedure.Goal: action.RunProcedure}[type(goal)]
-    client = ActionClient(client_node, action_type, f"echo/{action_type.__name__}")
+    client = SafeActionClient(client_node, action_type, f"echo/{action_type.__name__}")
     assert client.wait_for_server(timeout_sec=30)
     feedback = []
     send = client.send_goal_async(goal, feedback_callback=lambda f: feedback.append(f.feedback))

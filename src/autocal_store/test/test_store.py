@@ -136,9 +136,17 @@ WRITER = textwrap.dedent("""
     sys.path.insert(0, {test_dir!r})
     from test_store import make_record
     store = Store(sys.argv[1])
+    name, other = sys.argv[2], sys.argv[4]
     first = time.monotonic()
     for i in range(int(sys.argv[3])):
-        store.add(make_record(f"{{sys.argv[2]}}-{{i}}", f"2026-01-01T00:00:{{i % 60:02d}}Z", unit=f"unit{{i % 3}}"))
+        store.add(make_record(f"{{name}}-{{i}}", f"2026-01-01T00:00:{{i % 60:02d}}Z", unit=f"unit{{i % 3}}"))
+        if i == 0:
+            # Go on only once the other writer has written too: the rest of both runs overlaps.
+            deadline = time.monotonic() + 120
+            while not any(r.run == f"{{other}}-0" for r in store.records("unit0")):
+                if time.monotonic() > deadline:
+                    sys.exit(f"writer {{other}} never wrote")
+                time.sleep(0.01)
     print(time.time() - (time.monotonic() - first), time.time(), flush=True)
 """)
 
@@ -148,8 +156,9 @@ def test_two_writer_processes_at_once_lose_nothing(store_url, tmp_path):
     script.write_text(WRITER.format(paths=PACKAGE_PATHS, test_dir=str(pathlib.Path(__file__).parent)))
     Store(store_url).close()    # the schema first: the race under test is the writes, not the migration
     count = 60
-    procs = [subprocess.Popen([sys.executable, str(script), store_url, name, str(count)],
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for name in ("a", "b")]
+    procs = [subprocess.Popen([sys.executable, str(script), store_url, name, str(count), other],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for name, other in (("a", "b"), ("b", "a"))]
     spans = []
     for proc in procs:
         out, err = proc.communicate(timeout=300)
