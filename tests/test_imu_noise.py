@@ -160,7 +160,9 @@ def test_autocal_record_then_noise_on_the_simulated_rig(tmp_path):
     noise = yaml.safe_load((run / "noise" / "noise.yaml").read_text())
     truth = yaml.safe_load((run / "sim_truth.yaml").read_text())["noise"]
     stream = noise["streams"]["/imu/raw_frame"]
-    assert stream["duration_s"] == pytest.approx(40.0, abs=3.0) and stream["rate_hz"] == pytest.approx(50.0, rel=0.01)
+    # The rate from the frames' stamps, lost frames included: a simulator starved of CPU keeps real time
+    # only on average (it was 47.7 Hz over one recording at load 11, 49.9 Hz over its whole life).
+    assert stream["duration_s"] == pytest.approx(40.0, abs=3.0) and stream["rate_hz"] == pytest.approx(50.0, rel=0.06)
     for group in stream["groups"].values():
         for entry in group.values():
             factor = G if entry["kind"] == "accel" else np.pi / 180

@@ -96,13 +96,17 @@ def noise(args):
         result = analyse(run, args.topic)
     except RecordingError as exc:
         raise UserError(str(exc)) from None
+    except ValueError as exc:            # a recording without a rest long enough (imu_noise.rest)
+        raise UserError(f"{run}: {exc}") from None
     if result.salvage is not None and result.salvage.damaged:
         print(result.salvage.describe())
     out = _out_dir(run, args.out)
     written = write_outputs(result, out)
     data = result.as_dict()
     for topic, entry in data["streams"].items():
-        print(f"{topic}: {entry['messages']} messages, {entry['duration_s']:.0f} s at {entry['rate_hz']:.2f} Hz")
+        print(f"{topic}: {entry['messages']} messages, {entry['duration_s']:.0f} s at {entry['rate_hz']:.2f} Hz"
+              + (f" (the recording moves: its longest rest, {entry['rest_s'][0]:.1f} s to {entry['rest_s'][1]:.1f} s)"
+                 if "rest_s" in entry else ""))
         for group, axes in entry["groups"].items():
             for axis, e in axes.items():
                 if "error" in e:

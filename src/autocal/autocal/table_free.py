@@ -48,6 +48,7 @@ def compare_biases(run_dir):
     truth_file = run_dir / "sim_truth.yaml"
     truth = yaml.safe_load(truth_file.read_text())["triads"] if truth_file.is_file() else None
     lines = ["accelerometer bias (raw, g): table-free +/- 1 sigma | table method" + (" | truth" if truth else "")]
+    free_errors, table_errors = [], []
     for name, triad in free.triads.items():
         if triad.kind != "accel":
             continue
@@ -59,10 +60,18 @@ def compare_biases(run_dir):
             t = _raw_bias(truth[name]["matrix"])
             row += " | " + " ".join(f"{v:+.6f}" for v in t) + f"  (table-free error {np.max(np.abs(b - t) / s):.2f} sigma"
             if table is not None and name in table.triads:
-                ratio = np.linalg.norm(b - t) / max(np.linalg.norm(_raw_bias(table.triads[name].matrix) - t), 1e-12)
+                table_error = _raw_bias(table.triads[name].matrix) - t
+                ratio = np.linalg.norm(b - t) / max(np.linalg.norm(table_error), 1e-12)
                 row += f", {ratio:.2f} x the table method's"
+                free_errors.extend(b - t)
+                table_errors.extend(table_error)
             row += ")"
         lines.append(row)
+    if free_errors:
+        # One triad's ratio is that of two small random errors; over every axis of every triad it settles.
+        rms = [float(np.sqrt(np.mean(np.square(e)))) for e in (free_errors, table_errors)]
+        lines.append(f"  all {len(free_errors)} axes: rms error table-free {rms[0]:.2e} g, table method {rms[1]:.2e} g, "
+                     f"{rms[0] / max(rms[1], 1e-12):.2f} x the table method's")
     return lines
 
 

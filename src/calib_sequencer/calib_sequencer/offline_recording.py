@@ -171,12 +171,16 @@ def main(argv=None):
     parser.add_argument("--tumble", type=int, metavar="POSES",
                         help="instead of standing: a rest, then POSES random orientations held 4 s each "
                              "(error model default: scc4's; --duration is ignored)")
+    parser.add_argument("--rest", default="15s", metavar="D",
+                        help="with --tumble: the rest before the first orientation (default 15s)")
     args = parser.parse_args(argv)
     try:
         duration = parse_duration(args.duration)
         started = time.monotonic()
         if args.tumble:
-            write_tumbled(args.out, args.tumble, args.seed, args.error_model, args.layout)
+            run = write_tumbled(args.out, args.tumble, args.seed, args.error_model, args.layout,
+                                rest_s=parse_duration(args.rest))
+            duration = yaml.safe_load((run / "procedure.yaml").read_text())["duration_s"]
         else:
             write_recording(args.out, duration, args.error_model, args.layout, args.seed, tuple(args.pose))
     except (ValueError, OSError) as exc:

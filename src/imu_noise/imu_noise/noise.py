@@ -14,6 +14,7 @@ import numpy as np
 
 from imu_noise.allan import AllanAccumulator
 from imu_noise.fit import FLICKER, fit_channel
+from imu_noise.rest import RestTracker
 from imu_noise.source import blocks
 
 FORMAT = "autocal-noise/1"
@@ -35,6 +36,7 @@ class StreamNoise:
     stream: object               # imu_noise.source.Stream
     deviation: object            # imu_noise.allan.AllanDeviation (SI)
     fits: dict                   # axis -> NoiseFit (or the error text when it could not be fitted)
+    rest_s: tuple = None         # (start, end) s of the rest analysed when the recording moved, else None
 
 
 @dataclasses.dataclass
@@ -57,6 +59,8 @@ class NoiseResult:
             entry = {"kind": s.kind, "frame_id": s.frame_id, "messages": s.messages,
                      "duration_s": float(dev.samples / dev.rate_hz), "rate_hz": float(dev.rate_hz),
                      "lost_frames": s.lost_frames, "groups": {}}
+            if sn.rest_s is not None:
+                entry["rest_s"] = [round(float(t), 3) for t in sn.rest_s]
             for group, axes in s.groups.items():
                 entry["groups"][group] = {a: _axis(sn, name) for a, name in axes.items()}
             out["streams"][s.topic] = entry
@@ -82,21 +86,18 @@ def _axis(sn, name):
 
 
 def analyse(path, topics=None, progress=None):
-    """The NoiseResult of a run directory, bag directory or .mcap (see imu_noise.source.blocks for topics)."""
-    accumulators, streams = {}, {}
-    gen = blocks(path, topics)
-    while True:
-        try:
-            stream, values, _ = next(gen)
-        except StopIteration as stop:
-            streams, reader = stop.value
-            break
-        acc = accumulators.get(stream.topic)
-        if acc is None:
-            acc = accumulators[stream.topic] = AllanAccumulator(1.0, len(stream.axes))
-        acc.add(values)
-        if progress:
-            progress(stream.topic, acc.samples)
+    """The NoiseResult of a run directory, bag directory or .mcap (see imu_noise.source.blocks for topics).
+
+    A stream that moves is analysed over its longest rest only (imu_noise.rest): a second pass reads it."""
+    accumulators, trackers, streams, reader = _accumulate(path, topics, progress)
+    spans = {}
+    for topic, tracker in trackers.items():
+        span = tracker.rest_span()
+        if span is not None:
+            spans[topic] = span
+    if spans:
+        again, _, _, _ = _accumulate(path, list(spans), progress, spans)
+        accumulators.update(again)
     results = []
     for topic, stream in streams.items():
         acc = accumulators[topic]
@@ -110,8 +111,39 @@ def analyse(path, topics=None, progress=None):
                 fits[name] = fit_channel(dev, c)
             except ValueError as exc:
                 fits[name] = str(exc)
-        results.append(StreamNoise(stream, dev, fits))
+        span = spans.get(topic)
+        rest = None if span is None else (span[0] / rate, span[1] / rate)
+        results.append(StreamNoise(stream, dev, fits, rest))
     return NoiseResult(str(reader.bag), results, reader.salvage)
+
+
+def _accumulate(path, topics, progress, spans=None):
+    """One pass: an AllanAccumulator and a RestTracker per stream (only the samples of spans[topic] when given)."""
+    accumulators, trackers, seen = {}, {}, {}
+    gen = blocks(path, topics)
+    while True:
+        try:
+            stream, values, _ = next(gen)
+        except StopIteration as stop:
+            streams, reader = stop.value
+            break
+        acc = accumulators.get(stream.topic)
+        if acc is None:
+            acc = accumulators[stream.topic] = AllanAccumulator(1.0, len(stream.axes))
+            trackers[stream.topic] = RestTracker(len(stream.axes))
+        first = seen.get(stream.topic, 0)
+        seen[stream.topic] = first + len(values)
+        if spans is not None:
+            a, b = spans[stream.topic]
+            values = values[max(a - first, 0):max(b - first, 0)]
+            if not len(values):
+                continue
+        else:
+            trackers[stream.topic].add(values)
+        acc.add(values)
+        if progress:
+            progress(stream.topic, acc.samples)
+    return accumulators, trackers, streams, reader
 
 
 def noise_result(path, topics=None):

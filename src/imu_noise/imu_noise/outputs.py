@@ -85,7 +85,9 @@ def html_report(result):
         s, dev = sn.stream, sn.deviation
         entry = data["streams"][s.topic]
         parts.append(f"<h2>{html.escape(s.topic)}</h2><p>{entry['messages']} messages, {entry['duration_s']:.1f} s "
-                     f"at {entry['rate_hz']:.3f} Hz, {entry['lost_frames']} frames lost</p>")
+                     f"at {entry['rate_hz']:.3f} Hz, {entry['lost_frames']} frames lost"
+                     + (f"; the recording moves: its longest rest analysed, {entry['rest_s'][0]:.1f} s to "
+                        f"{entry['rest_s'][1]:.1f} s" if "rest_s" in entry else "") + "</p>")
         for group, axes in s.groups.items():
             kind = s.kinds[s.axes.index(next(iter(axes.values())))]
             unit = "m/s^2" if kind == "accel" else "rad/s"

@@ -47,7 +47,8 @@ class Stream:
     def rate_hz(self):
         if self.messages < 2 or self.last_ns == self.first_ns:
             return None
-        return (self.messages - 1) / ((self.last_ns - self.first_ns) * 1e-9)
+        # The sample rate: frames lost on the link (counter gaps) were sampled too.
+        return (self.messages - 1 + self.lost_frames) / ((self.last_ns - self.first_ns) * 1e-9)
 
 
 def _align(offset, n):

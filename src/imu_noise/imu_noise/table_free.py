@@ -55,18 +55,34 @@ def _accel_true(p, raw):
     return (raw - p[6:9]) @ (t @ np.diag(p[3:6])).T
 
 
-def _covariance(result):
+def mean_sigma(samples, batches=8):
+    """Per column: the standard error of the mean of correlated samples (n, k), from `batches` batch means.
+
+    The firmware's filter correlates neighbouring frames, so std / sqrt(n) would understate it."""
+    samples = np.asarray(samples, dtype=float)
+    n = len(samples)
+    if n < 4 * batches:
+        return samples.std(axis=0, ddof=1) / np.sqrt(max(n, 1)) if n > 1 else np.full(samples.shape[1], np.nan)
+    means = np.array([b.mean(axis=0) for b in np.array_split(samples, batches)])
+    return means.std(axis=0, ddof=1) / np.sqrt(batches)
+
+
+def _covariance(result, floor_s2=0.0):
+    """inv(J'J) times the residuals' variance, or the one the poses' own noise gives when that is larger
+    (with few poses the residuals can be small by chance: the sigmas would claim too much)."""
     j = result.jac
     dof = max(1, j.shape[0] - j.shape[1])
-    s2 = float(result.fun @ result.fun) / dof
+    s2 = max(float(result.fun @ result.fun) / dof, floor_s2)
     try:
         return np.linalg.inv(j.T @ j) * s2
     except np.linalg.LinAlgError:
         raise TableFreeError("the poses do not determine every parameter (too few distinct orientations)") from None
 
 
-def fit_accelerometer(means, gravity=1.0):
-    """The accelerometer's TriadFit from the mean raw readings (n, 3) of n >= 9 static poses."""
+def fit_accelerometer(means, gravity=1.0, mean_sigmas=None):
+    """The accelerometer's TriadFit from the mean raw readings (n, 3) of n >= 9 static poses.
+
+    mean_sigmas: the standard errors (n, 3) of those means (mean_sigma), a floor under the residuals' scatter."""
     means = np.asarray(means, dtype=float)
     if len(means) < MIN_POSES:
         raise TableFreeError(f"{len(means)} static poses; at least {MIN_POSES} are needed (30-50 recommended)")
@@ -74,7 +90,8 @@ def fit_accelerometer(means, gravity=1.0):
     p0 = np.r_[0.0, 0.0, 0.0, [scale0] * 3, 0.0, 0.0, 0.0]
     result = least_squares(lambda p: np.linalg.norm(_accel_true(p, means), axis=1) - gravity, p0, method="lm",
                            x_scale=np.r_[[1e-3] * 3, [1e-2] * 3, [1e-2] * 3])
-    cov = _covariance(result)
+    floor = 0.0 if mean_sigmas is None else float(np.nanmean(np.square(mean_sigmas)))
+    cov = _covariance(result, floor)
     sig = np.sqrt(np.diag(cov))
     return TriadFit("accel", result.x, sig, float(np.sqrt(np.mean(result.fun ** 2))), result.fun,
                     result.x[6:9].copy(), sig[6:9].copy(), len(means))
@@ -165,7 +182,7 @@ def calibrate(accel, gyro, rate_hz, gravity=1.0, k=None):
         from imu_noise.static import init_score, intervals as runs
         found = runs(score < k * init_score(score, rate_hz), rate_hz)
     means = np.array([accel[a:b].mean(axis=0) for a, b in found])
-    acc = fit_accelerometer(means, gravity)
+    acc = fit_accelerometer(means, gravity, np.array([mean_sigma(accel[a:b]) for a, b in found]))
     if gyro is None:
         return acc, None, found, k
     rest = max(found, key=lambda r: r[1] - r[0])      # the longest rest: the gyro's bias
@@ -173,6 +190,5 @@ def calibrate(accel, gyro, rate_hz, gravity=1.0, k=None):
     dirs = _accel_true(acc.params, means)
     dirs /= np.linalg.norm(dirs, axis=1)[:, None]
     gyr = fit_gyroscope(gyro, dirs, found, bias, rate_hz)
-    n_rest = rest[1] - rest[0]
-    gyr.bias_sigma = np.asarray(gyro[rest[0]:rest[1]], dtype=float).std(axis=0) / np.sqrt(max(1, n_rest))
+    gyr.bias_sigma = mean_sigma(np.asarray(gyro[rest[0]:rest[1]], dtype=float))
     return acc, gyr, found, k

@@ -13,7 +13,8 @@ import numpy as np
 
 from autocal_core.calibration import Calibration, TriadCalibration
 from imu_noise.source import DEG, G, blocks
-from imu_noise.table_free import TableFreeError, calibrate as fit_triads, fit_accelerometer, _accel_true, fit_gyroscope
+from imu_noise.table_free import (TableFreeError, _accel_true, calibrate as fit_triads, fit_accelerometer, fit_gyroscope,
+                                  mean_sigma)
 
 
 @dataclasses.dataclass
@@ -72,7 +73,8 @@ def table_free_calibration(path, topics=None, gravity=1.0, k=None, unit=""):
     for accel_group, gyro_group in pairs[1:]:
         if accel_group not in fits:
             a = values[:, cols(accel_group)]
-            fits[accel_group] = fit_accelerometer(np.array([a[s:e].mean(axis=0) for s, e in found]), gravity)
+            fits[accel_group] = fit_accelerometer(np.array([a[s:e].mean(axis=0) for s, e in found]), gravity,
+                                                  np.array([mean_sigma(a[s:e]) for s, e in found]))
         if gyro_group and gyro_group not in fits:
             fa = fits[accel_group]
             means = np.array([values[s:e, cols(accel_group)].mean(axis=0) for s, e in found])
@@ -81,7 +83,7 @@ def table_free_calibration(path, topics=None, gravity=1.0, k=None, unit=""):
             g = values[:, cols(gyro_group)]
             a, b = max(found, key=lambda r: r[1] - r[0])
             fit = fit_gyroscope(g, dirs, found, g[a:b].mean(axis=0), rate)
-            fit.bias_sigma = g[a:b].std(axis=0) / np.sqrt(max(1, b - a))
+            fit.bias_sigma = mean_sigma(g[a:b])
             fits[gyro_group] = fit
     triads = {}
     for name, fit in fits.items():
