@@ -18,6 +18,7 @@ START, END, ABORT = 0, 1, 2
 SUCCEEDED, CANCELED, ABORTED = 4, 5, 6
 # A window at rest broken by a counter restart is taken again at most this often before the step aborts.
 MAX_RETAKES = 3
+RECENT_FRAMES_S = 5.0        # frames kept for a window that opens in the past (see Runner.recent_frames)
 TABLE_COMMANDS = ("HOME", "MOVE", "STATIC", "ROTATE")
 
 
@@ -171,6 +172,9 @@ class Runner:
         self.last_frame_time = None
         self.table_state = None
         self.table_history = collections.deque(maxlen=1200)   # (stamp ns, inner, outer velocity), 2 min at 10 Hz
+        # The last frames (counter, values, stamp ns): a window that opens at a time already past (a
+        # rotation's, anchored at the table's own steady time) takes them from here.
+        self.recent_frames = collections.deque(maxlen=max(1, int(RECENT_FRAMES_S * layout.rate_hz)))
 
     # --- what comes in -------------------------------------------------------------------------------------
 
@@ -184,7 +188,9 @@ class Runner:
                 if run.last_counter is not None and counter <= run.last_counter:
                     restarted = (run.last_counter, run.step_index)
                     self._restart_window(run, stamp_ns)
+                    self.recent_frames.clear()       # they follow the old counter
                 run.last_counter = counter
+                self.recent_frames.append((counter, values, stamp_ns))
                 window = run.window
                 if window is not None:
                     window.add(counter, values, stamp_ns)
@@ -365,14 +371,31 @@ class Runner:
     def _triads(self, kind):
         return window_module.triads_of(self.layout, kind)
 
-    def _open_window(self, run, kind, duration, skip_time):
-        """A window that opens skip_time after now (the condition holds now) and lasts duration, in frames."""
+    def _open_window(self, run, kind, duration, skip_time, since_ns=None):
+        """A window that opens skip_time after since_ns (when the condition began to hold; default now) and
+        lasts duration, in frames. Frames already in with sample times from then on are taken at once."""
         window = window_module.Window(kind, round(duration * self.layout.rate_hz))
-        window.arm(self.clock_ns() + int(skip_time * 1e9))
+        window.arm((self.clock_ns() if since_ns is None else since_ns) + int(skip_time * 1e9))
         with self.condition:
+            for counter, values, stamp in self.recent_frames:
+                window.add(counter, values, stamp)
+            if window.first_counter is not None and window.epoch is None:
+                window.epoch = run.counter_restarts
             run.window = window
             run.window_restarted = False
         return window
+
+    def _steady_since(self, rates, tolerance):
+        """The stamp (ns) of the first table state of the latest run of states at both rates, or None when the
+        latest state is not at them. The table starts its hold at the first poll it sees steady; its report
+        comes later (by as much as the graph's latency), so a window timed from the report could outlast
+        the hold."""
+        since = None
+        for stamp, inner, outer in reversed(self.table_history):
+            if abs(inner - rates[0]) > tolerance or abs(outer - rates[1]) > tolerance:
+                break
+            since = stamp
+        return since
 
     def _collect(self, run, timeout, check_table=None):
         """Waits for the window's last frame, sending the live average as feedback; returns the window.
@@ -472,7 +495,10 @@ class Runner:
         if goal.result() is not None:
             self._table_result(goal, "rotate")
             raise Abort("table error: table/rotate ended before the rate was steady")
-        self._open_window(run, "gyro", step.time, settings.rate_settle_time)
+        rates = (step.speed_ia, step.speed_oa)
+        since = self._steady_since(rates, settings.rate_tolerance)
+        self._open_window(run, "gyro", step.time, settings.rate_settle_time,
+                          since_ns=None if since is None else min(since, self.clock_ns()))
         state = self.table_state
 
         def table_failed():
@@ -480,13 +506,15 @@ class Runner:
                 self._table_result(goal, "rotate")   # raises unless the rotation ended well
 
         window = self._collect(run, settings.rate_settle_time + step.time + settings.command_margin, table_failed)
-        if goal.result() is not None:
-            # The table held the rate as long as planned and stopped before the window's last frame came in:
-            # frames late (fine, if they were measured at the rate) or slower than the layout's rate (not fine).
-            if not self.rate_held(window.stamps, (step.speed_ia, step.speed_oa), settings.rate_tolerance):
-                raise Abort(f"the rotation ended before its averaging window was complete: frames of the window "
-                            f"were measured after the table left its rate (does the unit stream at "
-                            f"{self.layout.rate_hz:g} Hz as its layout says?)")
+        # Every frame of the window measured at the rate, by the table's own states around it (waited for:
+        # they may come in after the frames): a window that caught the stop would bias the gyro's scale.
+        last = window.stamps[-1]
+        self._wait(run, lambda: self.table_history and self.table_history[-1][0] >= last, settings.command_margin,
+                   "the table's state after the averaging window")
+        if not self.rate_held(window.stamps, rates, settings.rate_tolerance):
+            raise Abort(f"the table left its rate during the averaging window of step {step.index}: frames of "
+                        f"the window were measured after the rotation ended (does the unit stream at "
+                        f"{self.layout.rate_hz:g} Hz as its layout says?)")
         # The rate is no longer needed: stop at once (cancel = ST with the configured deceleration).
         goal.cancel()
         pose = planned.window_pose

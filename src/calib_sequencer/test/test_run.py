@@ -50,6 +50,7 @@ class FakeGoal:
         self.cancel_requested = False
         self.sent = time.monotonic()
         self.steady_since = None
+        self.steady_wall_ns = None
 
     def accepted(self):
         return self._accepted
@@ -79,6 +80,7 @@ class FakeTable:
         self.rates = [0.0, 0.0]
         self.moving = False
         self.motion_ended = 0           # sample-clock ns when the last motion (move, home, stop) ended
+        self.steady_report_delay = 0.0  # s from steady to its report (the graph's latency under load)
         self._lock = threading.Lock()
         self._running = True
         self._thread = threading.Thread(target=self._loop, daemon=True)
@@ -150,8 +152,10 @@ class FakeTable:
             self.rates = [inner_rate, outer_rate]
             if goal.steady_since is None:
                 goal.steady_since = now
+                goal.steady_wall_ns = time.time_ns()
+            if not goal._steady and now - goal.steady_since >= self.steady_report_delay:
                 goal._steady = True
-            elif now - goal.steady_since >= duration:
+            if now - goal.steady_since >= duration:
                 self._end(goal, run_module.SUCCEEDED)
 
     def _loop(self):
@@ -352,12 +356,31 @@ def test_a_rotation_that_ends_before_late_frames_come_in_is_kept_when_they_were_
     assert ends(rig.report)[1]["frames"] == 10
 
 
+def test_a_late_steady_report_still_gets_a_window_inside_the_tables_hold(rig_factory):
+    # The table holds the rate 0.1 s past the window from when it saw the rate steady; its report of that
+    # comes 0.25 s later. A window timed from the report would catch the stop; timed from the table's own
+    # states it lies inside the hold, its first frames already in when the report comes.
+    settings = dataclasses.replace(SETTINGS, stop_latency=0.1)
+    rig = rig_factory()
+    rig.table.steady_report_delay = 0.25
+    run = procedure({"command": "ROTATE", "speed_oa": 10, "time": 0.2}, settings=settings)
+    assert Execution(rig, run).join() is None
+    spec = ends(rig.report)[1]
+    assert spec["frames"] == 10
+    goal = rig.table.goals[-1]
+    stamps = {c: s for c, _, s in rig.frames.sent}
+    first = stamps[spec["first_counter"]]
+    # From the table's steady time (its state at 50 Hz: within a state period), not from the report.
+    assert goal.steady_wall_ns + settings.rate_settle_time * 1e9 - 5e6 <= first
+    assert first <= goal.steady_wall_ns + (settings.rate_settle_time + 0.1) * 1e9
+
+
 def test_frames_slower_than_the_layout_says_abort_a_rotation_that_ended_before_its_window(rig_factory):
     settings = dataclasses.replace(SETTINGS, stop_latency=0.05)
     rig = rig_factory(rate_hz=LAYOUT.rate_hz / 2)
     run = procedure({"command": "ROTATE", "speed_oa": 10, "time": 0.4}, settings=settings)
     error = Execution(rig, run).join()
-    assert isinstance(error, run_module.Abort) and "ended before its averaging window was complete" in str(error)
+    assert isinstance(error, run_module.Abort) and "left its rate during the averaging window of step 1" in str(error)
     assert rig.report.events[-1][:2] == (run_module.ABORT, 1) and not run.observations
 
 
