@@ -283,7 +283,7 @@ def test_frames_slower_than_the_layout_says_abort_instead_of_averaging_a_stoppin
     status, result = rig.client.run(120, procedure_yaml=procedure, unit_name="sim8")
     assert status == GoalStatus.STATUS_ABORTED
     assert "aborted at step 2" in result.message
-    _, recorded = assert_stopped_and_kept(rig, result, "the rotation ended before its averaging window was complete")
+    _, recorded = assert_stopped_and_kept(rig, result, "the table left its rate during the averaging window of step 2")
     assert not recorded.windows                       # nothing averaged from the slowing table
 
 
