@@ -15,7 +15,7 @@ import numpy as np
 from imu_noise.allan import AllanAccumulator
 from imu_noise.fit import FLICKER, fit_channel
 from imu_noise.rest import RestTracker
-from imu_noise.source import blocks
+from imu_noise.source import Blocks
 
 FORMAT = "autocal-noise/1"
 G = 9.80665
@@ -120,13 +120,8 @@ def analyse(path, topics=None, progress=None):
 def _accumulate(path, topics, progress, spans=None):
     """One pass: an AllanAccumulator and a RestTracker per stream (only the samples of spans[topic] when given)."""
     accumulators, trackers, seen = {}, {}, {}
-    gen = blocks(path, topics)
-    while True:
-        try:
-            stream, values, _ = next(gen)
-        except StopIteration as stop:
-            streams, reader = stop.value
-            break
+    source = Blocks(path, topics)
+    for stream, values, _ in source:
         acc = accumulators.get(stream.topic)
         if acc is None:
             acc = accumulators[stream.topic] = AllanAccumulator(1.0, len(stream.axes))
@@ -143,7 +138,7 @@ def _accumulate(path, topics, progress, spans=None):
         acc.add(values)
         if progress:
             progress(stream.topic, acc.samples)
-    return accumulators, trackers, streams, reader
+    return accumulators, trackers, source.streams, source.reader
 
 
 def noise_result(path, topics=None):

@@ -98,6 +98,18 @@ def raw_stream(layout):
     return Stream(RAW_FRAME_TOPIC, "raw_frame", axes, kinds, groups, imus=imus, frame_id=layout.frame_id.decode())
 
 
+class Blocks:
+    """`for stream, samples, stamps_ns in Blocks(path, topics)`: blocks(), with its streams and Reader kept
+    as attributes once the loop has ended."""
+
+    def __init__(self, path, topics=None):
+        self.path, self.topics = path, topics
+        self.streams = self.reader = None
+
+    def __iter__(self):
+        self.streams, self.reader = yield from blocks(self.path, self.topics)
+
+
 def blocks(path, topics=None):
     """Yields (stream, samples (n, axes) SI, stamps_ns) per batch; at the end returns the streams and the Reader.
 

@@ -12,7 +12,7 @@ import dataclasses
 import numpy as np
 
 from autocal_core.calibration import Calibration, TriadCalibration
-from imu_noise.source import DEG, G, blocks
+from imu_noise.source import DEG, G, Blocks
 from imu_noise.table_free import (TableFreeError, _accel_true, calibrate as fit_triads, fit_accelerometer, fit_gyroscope,
                                   mean_sigma)
 
@@ -28,16 +28,11 @@ class TableFreeResult:
 
 
 def _read_all(path, topics):
-    gen = blocks(path, topics)
+    source = Blocks(path, topics)
     parts = {}
-    while True:
-        try:
-            stream, values, _ = next(gen)
-        except StopIteration as stop:
-            streams, reader = stop.value
-            break
+    for stream, values, _ in source:
         parts.setdefault(stream.topic, []).append(values)
-    return streams, {t: np.vstack(v) for t, v in parts.items()}, reader
+    return source.streams, {t: np.vstack(v) for t, v in parts.items()}, source.reader
 
 
 def _axis_residuals(fit, values, columns, found, gravity):
