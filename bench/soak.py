@@ -9,7 +9,7 @@ and in both cases no process of the run left behind and every file of the run di
 (calibration, observations, the bag through the project's own reader).
 Prints one line per run and the counts.
 
-    source tools/env.sh && python bench/soak.py [--runs 20] [--keep]
+    source tools/env.sh && python bench/soak.py [--runs 20] [--keep] [--first-seed 100]
 """
 
 import argparse
@@ -96,6 +96,7 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=20)
     parser.add_argument("--keep", action="store_true", help="keep the run directories")
+    parser.add_argument("--first-seed", type=int, default=100, help="seed of the first run (then one more each)")
     parser.add_argument("--layout", default="scc4_crc.yaml",
                         help="layout of the simulated unit (default scc4_crc.yaml: frames with a checksum)")
     args = parser.parse_args()
@@ -114,7 +115,7 @@ def main():
         t0 = time.monotonic()
         done = subprocess.run([str(autocal), "calibrate", "--sim", "--procedure", str(procedure), "--layout", str(layout),
                                "--params",
-                               str(params), "--out", str(runs), "--seed", str(100 + i)],
+                               str(params), "--out", str(runs), "--seed", str(args.first_seed + i)],
                               capture_output=True, text=True, stdin=subprocess.DEVNULL, timeout=900)
         wall = time.monotonic() - t0
         try:

@@ -233,6 +233,8 @@ def test_stop_service_during_motion(table):
     status, result = client.result(handle)
     assert status == ABORTED and result.error_code == STOPPED
     assert standing(emu)
+    # The state counts the stop: a run in progress ends on it (calib_sequencer).
+    wait_for(lambda: client.states and client.states[-1].stop_count == 1, 5, message="stop_count 1 in table/state")
     # The table takes goals again after the stop.
     status, result = client.run("move_to", inner_angle=0.0, outer_angle=0.0)
     assert status == SUCCEEDED, result.message

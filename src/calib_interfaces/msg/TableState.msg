@@ -19,3 +19,5 @@ string active_goal
 # Last controller error (0: none) and the controller's text for it.
 int32 last_error_code
 string last_error_text
+# table/stop calls since the node started: a run in progress ends when it rises (somebody pressed STOP).
+uint32 stop_count

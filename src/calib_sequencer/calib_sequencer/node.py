@@ -105,7 +105,7 @@ class Sequencer(Node):
     def _on_table(self, s):
         self.runner.on_table_state(run_module.TableState(
             _stamp_ns(s.header), s.connected, s.inner_position, s.outer_position, s.inner_velocity, s.outer_velocity,
-            s.inner_moving, s.outer_moving, s.last_error_code, s.last_error_text, s.outer_wrap))
+            s.inner_moving, s.outer_moving, s.last_error_code, s.last_error_text, s.outer_wrap, s.stop_count))
 
     def _publish_diagnostics(self):
         run, files = self.runner.run, self.recording.files
@@ -204,11 +204,18 @@ class Sequencer(Node):
     def _open_run(self, goal, run, goal_handle):
         topics = {self.resolve_topic_name(STEP_EVENTS): ("calib_interfaces/msg/StepEvent",
                                                          [qos_profile(durability="transient_local", depth=50)])}
-        # Under the recording's lock: a topic discovered meanwhile is in this snapshot or added by subscribe.
+        # The directory and the bag's start are made outside the recording's lock: every frame callback
+        # waits for that lock, and a slow start (a loaded machine) held them past the stream's time-out,
+        # so step 1 aborted on a "lost" stream. Topics discovered meanwhile are added under the lock.
         with self.runner.condition:
-            topics.update(self.recording.topics)
-            files = RunDirectory.open(goal.output_root or self._param("output_root"), goal.unit_name,
-                                      run.procedure, run.plan, self._rig_parameters, self.layout, topics)
+            snapshot = dict(self.recording.topics)
+        topics.update(snapshot)
+        files = RunDirectory.open(goal.output_root or self._param("output_root"), goal.unit_name,
+                                  run.procedure, run.plan, self._rig_parameters, self.layout, topics)
+        with self.runner.condition:
+            for topic, (type_name, offered) in self.recording.topics.items():
+                if topic not in snapshot:
+                    files.recorder.add_topic(topic, type_name, offered_qos=offered)
             self.runner.report = Report(self, goal_handle, run, files)
             self.recording.files = files
             self.runner.begin(run)

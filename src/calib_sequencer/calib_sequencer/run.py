@@ -18,6 +18,10 @@ START, END, ABORT = 0, 1, 2
 SUCCEEDED, CANCELED, ABORTED = 4, 5, 6
 # A window at rest broken by a counter restart is taken again at most this often before the step aborts.
 MAX_RETAKES = 3
+# rotary_table's result codes (docs/contracts.md) of a goal that somebody else ended: an operator's
+# table/stop (-12), a pre-empting goal (-11), the table node shutting down (-18). After one of them the run
+# ends: it must not go on to move a table that was stopped on purpose.
+STOPPED_BY_OTHERS = (-11, -12, -18)
 RECENT_FRAMES_S = 5.0        # frames kept for a window that opens in the past (see Runner.recent_frames)
 TABLE_COMMANDS = ("HOME", "MOVE", "STATIC", "ROTATE")
 
@@ -45,6 +49,7 @@ class TableState:
     last_error_code: int = 0
     last_error_text: str = ""
     outer_wrap: float = 0.0          # deg of outer travel from home, every turn counted
+    stop_count: int = 0              # table/stop calls the table node has had
 
     @property
     def standing(self):
@@ -145,6 +150,7 @@ class Run:
         self.step_index = 0
         self.step_started = self.started
         self.initial_error = 0
+        self.initial_stops = None    # the table's stop_count as the run began
         self.last_counter = None     # of the run's previous frame
         self.counter_restarts = 0    # the sensor counter started again during the run
         self.rejected_frames = 0     # damaged frames left out of the averages (summed over triads)
@@ -232,6 +238,7 @@ class Runner:
         """Makes a run the current one (frames from now on count for it)."""
         state = self.table_state
         run.initial_error = state.last_error_code if state is not None else 0
+        run.initial_stops = state.stop_count if state is not None else None
         with self.condition:
             self.run = run
 
@@ -277,6 +284,12 @@ class Runner:
             raise Abort(f"sensor stream lost: no raw frame for more than {run.settings.stream_timeout:g} s")
         state = self.table_state
         if state is not None:
+            if run.initial_stops is None:
+                run.initial_stops = state.stop_count       # the first state seen in this run
+            elif state.stop_count != run.initial_stops:
+                # An operator's STOP (or any table/stop) while the run stood between goals: the run must
+                # not go on to move the table again.
+                raise Abort("the table was stopped (table/stop) during the run")
             if not state.connected:
                 raise Abort("table error: the controller is not connected")
             if state.last_error_code not in (0, run.initial_error):
@@ -539,8 +552,8 @@ class Runner:
         result = goal.result()
         if result.status not in (CANCELED, SUCCEEDED):
             # What the cancel asked for is a standing table; an abort without a controller error (code <= 0)
-            # that leaves it standing is that, whatever the table calls it.
-            if result.status != ABORTED or result.error_code > 0:
+            # that leaves it standing is that, whatever the table calls it; but not one somebody else caused.
+            if result.status != ABORTED or result.error_code > 0 or result.error_code in STOPPED_BY_OTHERS:
                 raise Abort(f"table error: table/rotate ended with status {result.status}, "
                             f"error {result.error_code}: {result.message}")
             self._wait(run, self._table_standing, 2.0 + settings.command_margin, "the table to stand")

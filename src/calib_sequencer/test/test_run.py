@@ -81,6 +81,7 @@ class FakeTable:
         self.moving = False
         self.motion_ended = 0           # sample-clock ns when the last motion (move, home, stop) ended
         self.steady_report_delay = 0.0  # s from steady to its report (the graph's latency under load)
+        self.cancel_answer = None       # (status, error code, message) a rotation's cancel ends with
         self._lock = threading.Lock()
         self._running = True
         self._thread = threading.Thread(target=self._loop, daemon=True)
@@ -147,7 +148,8 @@ class FakeTable:
         inner_rate, outer_rate, duration = goal.args
         self.moving = True
         if goal.cancel_requested:
-            self._end(goal, run_module.CANCELED, False, 0, "canceled")
+            status, code, message = self.cancel_answer or (run_module.CANCELED, 0, "canceled")
+            self._end(goal, status, False, code, message)
         elif now - goal.started >= RAMP_S:
             self.rates = [inner_rate, outer_rate]
             if goal.steady_since is None:
@@ -171,7 +173,7 @@ class FakeTable:
                         self._step(goal, now)
                 state = run_module.TableState(
                     time.time_ns(), True, self.pose[0], self.pose[1], self.rates[0], self.rates[1],
-                    self.moving, self.moving, self.error[0], self.error[1], self.pose[1])
+                    self.moving, self.moving, self.error[0], self.error[1], self.pose[1], self.stops)
             last = now
             if now >= next_state:
                 self.runner.on_table_state(state)
@@ -373,6 +375,39 @@ def test_a_late_steady_report_still_gets_a_window_inside_the_tables_hold(rig_fac
     # From the table's steady time (its state at 50 Hz: within a state period), not from the report.
     assert goal.steady_wall_ns + settings.rate_settle_time * 1e9 - 5e6 <= first
     assert first <= goal.steady_wall_ns + (settings.rate_settle_time + 0.1) * 1e9
+
+
+def test_a_rotation_cancel_answered_with_a_plain_abort_goes_on(rig_factory):
+    rig = rig_factory()
+    rig.table.cancel_answer = (run_module.ABORTED, 0, "aborted; axes stopped")
+    run = procedure({"command": "ROTATE", "speed_oa": 10, "time": 0.2}, {"command": "MOVE", "pos_ia": 0, "pos_oa": 0})
+    assert Execution(rig, run).join() is None
+    assert [g.kind for g in rig.table.goals] == ["rotate", "move_to"]
+    assert any("answered the cancel with an abort" in w for w in rig.report.warnings)
+
+
+def test_a_rotation_stopped_by_somebody_else_ends_the_run_without_moving_again(rig_factory):
+    # An operator's STOP (table/stop, code -12) as the sequencer cancels its rotation: the run must not go on
+    # to its next move.
+    rig = rig_factory()
+    rig.table.cancel_answer = (run_module.ABORTED, -12, "stopped by table/stop (AB)")
+    run = procedure({"command": "ROTATE", "speed_oa": 10, "time": 0.2}, {"command": "MOVE", "pos_ia": 0, "pos_oa": 0})
+    error = Execution(rig, run).join()
+    assert isinstance(error, run_module.Abort) and "stopped by table/stop" in str(error)
+    assert [g.kind for g in rig.table.goals] == ["rotate"]
+
+
+def test_a_stop_pressed_while_the_table_stands_ends_the_run_before_its_next_move(rig_factory):
+    # STOP (table/stop) during a window at rest ends no goal: the table's stop_count tells the run.
+    rig = rig_factory()
+    run = procedure({"command": "STATIC", "pos_ia": 10, "pos_oa": 0, "time": 1.0},
+                    {"command": "MOVE", "pos_ia": 0, "pos_oa": 0})
+    execution = Execution(rig, run)
+    wait_for(lambda: run.window is not None and run.window.frames, 10, "the window at rest")
+    rig.table.stop(1.0)                       # somebody else's STOP
+    error = execution.join()
+    assert isinstance(error, run_module.Abort) and "stopped (table/stop)" in str(error)
+    assert [g.kind for g in rig.table.goals] == ["move_to"]      # the STATIC's move; never the next
 
 
 def test_frames_slower_than_the_layout_says_abort_a_rotation_that_ended_before_its_window(rig_factory):

@@ -163,6 +163,7 @@ class RotaryTableNode(Node):
         msg.outer_wrap = snap.wrap
         msg.active_goal = snap.active_goal
         msg.last_error_code, msg.last_error_text = snap.last_error
+        msg.stop_count = snap.stops
         self.state_pub.publish(msg)
 
     def _publish_diagnostics(self):

@@ -95,6 +95,7 @@ class Snapshot:
     identity: object
     connections: int
     transactions: int
+    stops: int = 0               # table/stop calls so far
 
 
 class GoalEnd(Exception):
@@ -281,7 +282,7 @@ class Table:
                 wrap_low=self.tracker.low, wrap_high=self.tracker.high,
                 active_goal=active.kind if active is not None else "", last_error=self._last_error,
                 homed=self._homed, identity=self._identity, connections=self._reconnects,
-                transactions=driver.transactions if driver else 0)
+                transactions=driver.transactions if driver else 0, stops=self._stop_seq)
 
     def wake(self):
         """Lets waiting goals look again (a cancel request arrived)."""
