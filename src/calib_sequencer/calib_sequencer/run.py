@@ -22,6 +22,7 @@ MAX_RETAKES = 3
 # table/stop (-12), a pre-empting goal (-11), the table node shutting down (-18). After one of them the run
 # ends: it must not go on to move a table that was stopped on purpose.
 STOPPED_BY_OTHERS = (-11, -12, -18)
+STOP_CONFIRM_S = 5.0         # an abort with the controller's link down waits this long to see the axes stand
 RECENT_FRAMES_S = 5.0        # frames kept for a window that opens in the past (see Runner.recent_frames)
 TABLE_COMMANDS = ("HOME", "MOVE", "STATIC", "ROTATE")
 
@@ -596,6 +597,19 @@ class Runner:
                 self.report.warning("table/stop did not answer: cannot confirm the table stopped")
             else:
                 self.report.warning(f"table/stop: {answer}")
+        state = self.table_state
+        if state is not None and not state.connected:
+            # The link is down (the table node sent AB as it lost it, and reconnects): wait a little for a
+            # state that shows the axes standing, so that the recording ends with it.
+            deadline = time.monotonic() + STOP_CONFIRM_S
+            with self.condition:
+                while not self._table_standing() and not self.closing and time.monotonic() < deadline:
+                    self.condition.wait(0.1)
+            if self._table_standing():
+                self.report.warning("the table reconnected: its axes stand")
+            else:
+                self.report.warning(f"the controller is not connected: cannot confirm the table stopped "
+                                    f"(waited {STOP_CONFIRM_S:g} s)")
 
     # --- feedback -----------------------------------------------------------------------------------------
 

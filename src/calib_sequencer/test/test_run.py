@@ -82,6 +82,7 @@ class FakeTable:
         self.motion_ended = 0           # sample-clock ns when the last motion (move, home, stop) ended
         self.steady_report_delay = 0.0  # s from steady to its report (the graph's latency under load)
         self.cancel_answer = None       # (status, error code, message) a rotation's cancel ends with
+        self.connected = True           # the controller's link, as the state shows it
         self._lock = threading.Lock()
         self._running = True
         self._thread = threading.Thread(target=self._loop, daemon=True)
@@ -172,7 +173,7 @@ class FakeTable:
                     if goal._result is None:
                         self._step(goal, now)
                 state = run_module.TableState(
-                    time.time_ns(), True, self.pose[0], self.pose[1], self.rates[0], self.rates[1],
+                    time.time_ns(), self.connected, self.pose[0], self.pose[1], self.rates[0], self.rates[1],
                     self.moving, self.moving, self.error[0], self.error[1], self.pose[1], self.stops)
             last = now
             if now >= next_state:
@@ -408,6 +409,20 @@ def test_a_stop_pressed_while_the_table_stands_ends_the_run_before_its_next_move
     error = execution.join()
     assert isinstance(error, run_module.Abort) and "stopped (table/stop)" in str(error)
     assert [g.kind for g in rig.table.goals] == ["move_to"]      # the STATIC's move; never the next
+
+
+def test_an_abort_on_a_lost_controller_link_waits_to_see_the_axes_stand(rig_factory):
+    rig = rig_factory()
+    run = procedure({"command": "STATIC", "pos_ia": 10, "pos_oa": 0, "time": 2.0})
+    execution = Execution(rig, run)
+    wait_for(lambda: run.window is not None and run.window.frames, 10, "the window at rest")
+    rig.table.connected = False               # the table node lost its link (and sent AB)
+    wait_for(lambda: any(w.startswith("table/stop:") for w in rig.report.warnings), 10, "the abort's stop")
+    assert execution.thread.is_alive()        # waiting to see the axes stand
+    rig.table.connected = True                # ... and reconnected
+    error = execution.join()
+    assert isinstance(error, run_module.Abort) and "not connected" in str(error)
+    assert "the table reconnected: its axes stand" in rig.report.warnings
 
 
 def test_frames_slower_than_the_layout_says_abort_a_rotation_that_ended_before_its_window(rig_factory):

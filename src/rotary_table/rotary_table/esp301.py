@@ -19,6 +19,9 @@ BAUD_RATES = (19200, 921600)
 # TJ numbering (inferred in docs/esp301.md): 1 trapezoidal, 2 S-curve.
 TRAJECTORY_MODES = {"trapezoidal": 1, "s_curve": 2}
 MAX_LINE = 80
+# A query whose reply is lost or garbled on the line is asked again this many times (in the soak, seed 113
+# lost a TB? reply and its one retry: 0.4 % of replies hit, a few thousand a run) before the link is lost.
+RETRIES = 2
 _ERROR_REPLY = re.compile(r"^(\d+)\s*,\s*(-?\d+)\s*,\s*(.*)$")
 _QUIET = 0.03
 
@@ -325,9 +328,9 @@ class Esp301:
     def query(self, command):
         """One query, one reply line; a silent controller is asked TB? for why.
 
-        A reply lost or garbled once on the line (the controller then answers TB? with no error) is
-        asked for again, once: queries only read, so asking twice changes nothing. A controller that
-        stays silent or garbled raises, and the caller treats the link as lost.
+        A reply lost or garbled on the line (the controller then answers TB? with no error) is asked
+        for again, up to RETRIES times: queries only read, so asking again changes nothing. A controller
+        that stays silent or garbled raises, and the caller treats the link as lost.
         """
         try:
             return self._transact(command, reply=True)
@@ -344,12 +347,14 @@ class Esp301:
             return self._ask_again(command, silent)
 
     def _ask_again(self, command, first):
-        """The second and last try of a query; a failure raises the first try's error (its cause)."""
-        self.lost_replies += 1
-        try:
-            return self._transact(command, reply=True)
-        except (NoReplyError, GarbledReplyError):
-            raise first from None
+        """The further tries of a query; when they fail too, the first try's error (its cause) is raised."""
+        for _ in range(RETRIES):
+            self.lost_replies += 1
+            try:
+                return self._transact(command, reply=True)
+            except (NoReplyError, GarbledReplyError):
+                continue
+        raise first from None
 
     def query_number(self, command):
         return self._query_parsed(command, _number_of)
@@ -378,11 +383,11 @@ class Esp301:
     def read_error(self):
         """Pops one FIFO entry with TB?: (code, timestamp, text); code 0 when the FIFO is empty.
 
-        A TB? reply lost or garbled once is asked for again (the entry it popped is gone with it; the
-        next one, or 0, answers); twice raises the first failure.
+        A TB? reply lost or garbled is asked for again, up to RETRIES times (the entry it popped is gone
+        with it; the next one, or 0, answers); when every try fails, the first failure is raised.
         """
         first = None
-        for _ in range(2):
+        for _ in range(1 + RETRIES):
             try:
                 reply = self._transact("TB?", reply=True)
             except (NoReplyError, GarbledReplyError) as exc:
@@ -400,7 +405,7 @@ class Esp301:
                 continue
             text = parts[2] if len(parts) > 2 else ERROR_TEXTS.get(code, "")
             return code, stamp, text
-        self.lost_replies -= 1   # the second failure was not asked again
+        self.lost_replies -= 1   # the last failure was not asked again
         raise first
 
     def errors(self, limit=12):
