@@ -112,6 +112,11 @@ def simulate(plan, limits, layout, error_model, options, seed):
                 observations.append(observation_from_window(
                     step.index, kind, name, ps.reference, frames[:, list(triad.indices)], layout.rate_hz,
                     pose=tuple(ps.window_pose), speed=speed, force=force))
+            elif triad.kind == "gyro" and ps.gyro_reference is not None:
+                # gyro_at_rest: the gyros average the same window at rest, against the Earth rate.
+                observations.append(observation_from_window(
+                    step.index, "gyro", name, ps.gyro_reference, frames[:, list(triad.indices)], layout.rate_hz,
+                    pose=tuple(ps.window_pose), speed=(0.0, 0.0), force=ps.reference))
     cal = estimator.solve(observations, options)
     truth = {name: error_model.correction(name) for name in cal.triads}
     return cal.triads, truth

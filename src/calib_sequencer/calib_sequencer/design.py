@@ -10,7 +10,8 @@ from calib_sequencer import plan as plan_module
 
 
 def windows(plan, mount=None):
-    """{kind: [prediction.Window]} of a plan: where and how long each STATIC and ROTATE step averages."""
+    """{kind: [prediction.Window]} of a plan: where and how long each STATIC and ROTATE step averages (a STATIC
+    step of a gyro_at_rest procedure for the gyros too)."""
     out = {"accel": [], "gyro": []}
     for planned in plan.steps:
         if planned.kind is None:
@@ -22,6 +23,11 @@ def windows(plan, mount=None):
             force = plan_module.mean_specific_force(*planned.window_pose, *speed, step.time, mount)
         out[planned.kind].append(prediction.Window(step.index, planned.kind, np.asarray(planned.reference, dtype=float),
                                                    step.time, tuple(planned.window_pose), speed, force))
+        if planned.gyro_reference is not None:
+            # gyro_at_rest: the gyros average the same window at rest, against the Earth rate (force: gravity).
+            out["gyro"].append(prediction.Window(step.index, "gyro", np.asarray(planned.gyro_reference, dtype=float),
+                                                 step.time, tuple(planned.window_pose), (0.0, 0.0),
+                                                 np.asarray(planned.reference, dtype=float)))
     return out
 
 

@@ -39,6 +39,7 @@ class PlannedStep:
     kind: str | None                 # accel (STATIC), gyro (ROTATE), or None
     reference: np.ndarray | None     # 3 values in g or deg/s, sensor frame
     automatic_reference: bool
+    gyro_reference: np.ndarray | None = None   # STATIC with gyro_at_rest: what the gyros read at rest (deg/s)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -128,7 +129,7 @@ def make_plan(procedure, limits, timing=Timing(), start_pose=(0.0, 0.0), mount=N
         motion = settle = window = latency = 0.0
         window_pose = None
         peak = abs(wrap.wrap)
-        kind = reference = None
+        kind = reference = gyro_reference = None
         automatic = False
         target = None
         if step.command == "HOME":
@@ -195,6 +196,8 @@ def make_plan(procedure, limits, timing=Timing(), start_pose=(0.0, 0.0), mount=N
             kind = "accel"
             automatic = step.reference is None
             reference = (static_reference(*window_pose, mount) if automatic else np.array(step.reference))
+            if getattr(procedure, "gyro_at_rest", False):
+                gyro_reference = earth_rate_at_rest(*window_pose, procedure.latitude, procedure.heading, mount)
         elif step.command == "ROTATE":
             kind = "gyro"
             automatic = step.reference is None
@@ -204,7 +207,7 @@ def make_plan(procedure, limits, timing=Timing(), start_pose=(0.0, 0.0), mount=N
         duration = motion + settle + window
         max_wrap = max(max_wrap, peak)
         planned.append(PlannedStep(step, t, duration, motion, latency, settle, window, before, pose, window_pose, peak,
-                                   kind, reference, automatic))
+                                   kind, reference, automatic, gyro_reference))
         t += duration
 
     if t > procedure.time_limit:
@@ -219,6 +222,10 @@ def _determination_issues(planned):
     issues = []
     for kind, command in (("accel", "STATIC"), ("gyro", "ROTATE")):
         refs = [p.reference for p in planned if p.kind == kind]
+        if kind == "gyro" and any(p.gyro_reference is not None for p in planned):
+            # gyro_at_rest: the STATIC windows are gyro observations too, of the Earth rate at their poses.
+            refs += [p.gyro_reference for p in planned if p.gyro_reference is not None]
+            command = "ROTATE and STATIC (gyro_at_rest)"
         if not refs:
             continue
         augmented = np.column_stack([np.array(refs), np.ones(len(refs))])

@@ -188,14 +188,36 @@ class _Kind:
         for i, column, ratio in self.checks:
             hardest[(i, column)] = max(hardest.get((i, column), 0.0), ratio)
         self.hardest = [(i, column, ratio) for (i, column), ratio in hardest.items()]
+        self.layout, self.noise, self.options = layout, noise, options
+        self.base = None          # information the windows of the other kind give (gyro_at_rest), per unit rms^2
+        self.free_inners = set()  # inner angles the other kind's poses visit: a rotation there needs no move
+
+    def set_rest_windows(self, items):
+        """gyro_at_rest: the STATIC windows (accel candidate, seconds) the gyros average too, against the Earth rate
+        at their poses; their information is added to every design of this kind (None: no such windows)."""
+        if not items:
+            self.base, self.free_inners = None, set()
+            return
+        windows = [prediction.Window(k, "gyro", np.zeros(3), t, c.poses[0], (0.0, 0.0),
+                                     np.array(c.reference, dtype=float)) for k, (c, t) in enumerate(items)]
+        name = self.triads[0]
+        x, _, _ = design_matrix(name, prediction.nominal_observations(name, windows, self.noise), self.options)
+        # The Earth rate at the poses is far below the rotations' rates: the rows are [~0, 1] (and the force).
+        w = np.array([t for _, t in items], dtype=float) * self.rate
+        self.base = (x * w[:, None]).T @ x
+        self.free_inners = {round(((pose[0] + 180.0) % 360.0) - 180.0, 6) for c, _ in items for pose in c.poses}
+
+    def _info(self, x, w):
+        info = (x * w[:, None]).T @ x
+        return info if self.base is None else info + self.base
 
     def load(self, chosen, times):
         """max over checks of sigma^2 / target^2 for windows `times` (s) of the chosen candidates (inf: singular)."""
         x = self.rows[list(chosen)]
         w = np.asarray(times, dtype=float) * self.rate   # internal samples: information per unit rms^2
-        if not np.all(np.isfinite(w)) or np.any(w <= 0):
+        if not np.all(np.isfinite(w)) or np.any(w <= 0) or (not len(w) and self.base is None):
             return math.inf
-        info = (x * w[:, None]).T @ x
+        info = self._info(x, w)
         try:
             cov = np.linalg.inv(info)
         except np.linalg.LinAlgError:
@@ -207,16 +229,16 @@ class _Kind:
     def allocate(self, chosen, upper=None):
         """Window lengths (s) of the chosen candidates that reach every target in the least total time, or None."""
         n = len(chosen)
-        if n < self.rows.shape[1]:
+        if n < self.rows.shape[1] and self.base is None or n == 0:
             return None
-        base = np.full(n, MIN_WINDOW_S)
-        load = self.load(chosen, base)
+        shortest = np.full(n, MIN_WINDOW_S)
+        load = self.load(chosen, shortest)
         if not math.isfinite(load):
             return None
         hi = np.full(n, np.inf) if upper is None else np.asarray(upper, dtype=float)
         if np.any(hi < MIN_WINDOW_S):
             return None
-        t0 = np.minimum(base * max(1.0, load), hi)
+        t0 = np.minimum(shortest * max(1.0, load), hi)
         # A feasible start: stretch the windows not at their bound until every target holds.
         for _ in range(100):
             load = self.load(chosen, t0)
@@ -232,7 +254,7 @@ class _Kind:
         unit = float(np.mean(t0))        # the solver works on t / unit: well scaled whatever the targets
 
         def constraints(u):
-            info = (x * (np.maximum(u, 0.0) * unit * self.rate)[:, None]).T @ x
+            info = self._info(x, np.maximum(u, 0.0) * unit * self.rate)
             try:
                 cov = np.linalg.inv(info)
             except np.linalg.LinAlgError:     # a trial step of the solver that loses a direction: infeasible
@@ -345,8 +367,41 @@ def _alternate(first, second):
     return [s for pair in itertools.zip_longest(first, second) for s in pair if s is not None]
 
 
-def build_steps(accel, gyro, limits, timing, gyro_first, latitude=None, heading=None, mount=None, searching=False):
-    """The step list of a selection (lists of (candidate, window s)); accel block and gyro block in either order.
+def _same_angle(a, b):
+    return b is not None and abs(((a - b) + 180.0) % 360.0 - 180.0) < 1e-6
+
+
+def _rotation_step(cand, t, searching):
+    step = {"command": "ROTATE", "speed_ia" if cand.axis == "inner" else "speed_oa": _fmt(cand.rate),
+            "time": _fmt(t), "note": cand.label}
+    if searching:
+        step["reference"] = [float(v) for v in cand.reference]
+    return step
+
+
+def _attach(block, gyro, searching):
+    """Rotations run at the poses of the STATIC steps where they need no move: about the inner axis at any pose,
+    about the outer axis where the inner angle is theirs; each towards home on its axis where it can. Returns the
+    steps and the rotations left over."""
+    out = [[step] for step in block]
+    used, left = set(), []
+    for cand, t in sorted(gyro, key=lambda s: s[0].axis != "outer"):
+        field = "pos_oa" if cand.axis == "outer" else "pos_ia"
+        options = [k for k, step in enumerate(block) if k not in used
+                   and (cand.axis == "inner" or _same_angle(step["pos_ia"], cand.inner))]
+        if not options:
+            left.append((cand, t))
+            continue
+        k = min(options, key=lambda k: (block[k][field] * cand.rate > 0, -abs(block[k][field])))
+        used.add(k)
+        out[k].append(_rotation_step(cand, t, searching))
+    return [step for group in out for step in group], left
+
+
+def build_steps(accel, gyro, limits, timing, gyro_first, latitude=None, heading=None, mount=None, searching=False,
+                attach=False):
+    """The step list of a selection (lists of (candidate, window s)); accel block and gyro block in either order,
+    or (attach) the rotations run at the poses at rest where they need no move and the rest after them.
 
     searching: rotations carry their nominal reference, so that timing a candidate skips the window means
     of the automatic references (the times are the same)."""
@@ -356,7 +411,7 @@ def build_steps(accel, gyro, limits, timing, gyro_first, latitude=None, heading=
         proc = _procedure(steps, "partial", 1e9, latitude, heading, limits)
         return plan_module.make_plan(proc, limits, timing, mount=mount).steps[-1].pose_after
 
-    def add_gyro():
+    def add_gyro(gyro=gyro):
         for angle, plus, minus in _gyro_groups(gyro, pose_now()):
             outer = min(max(pose_now()[1], limits.outer_min), limits.outer_max)
             if angle is None:
@@ -370,28 +425,34 @@ def build_steps(accel, gyro, limits, timing, gyro_first, latitude=None, heading=
                 step = {"command": "ROTATE"}
                 if k == 0 and angle is not None:
                     step.update({"pos_ia": _fmt(angle), "pos_oa": _fmt(round(outer, 3))})
-                step["speed_ia" if cand.axis == "inner" else "speed_oa"] = _fmt(cand.rate)
-                step.update({"time": _fmt(t), "note": cand.label})
-                if searching:
-                    step["reference"] = [float(v) for v in cand.reference]
+                step.update(_rotation_step(cand, t, searching))
                 steps.append(step)
 
     def add_accel():
         block, _ = _accel_steps(accel, pose_now(), limits)
         steps.extend(block)
 
+    if attach:
+        block, _ = _accel_steps(accel, pose_now(), limits)
+        attached, left = _attach(block, gyro, searching)
+        steps.extend(attached)
+        if left:
+            add_gyro(left)
+        return steps
     for part in ((add_gyro, add_accel) if gyro_first else (add_accel, add_gyro)):
         part()
     return steps
 
 
-def _procedure(steps, name, time_limit, latitude, heading, limits, description=""):
+def _procedure(steps, name, time_limit, latitude, heading, limits, description="", gyro_at_rest=False):
     data = {"name": name, "time_limit": time_limit}
     if description:
         data["description"] = description
     if latitude is not None:
         data["latitude"] = latitude
         data["heading"] = heading or 0.0
+    if gyro_at_rest:
+        data["gyro_at_rest"] = True
     data["steps"] = steps
     return procedure_module.from_mapping(data, source=name, limits=limits)
 
@@ -413,6 +474,18 @@ class _Search:
         self.latitude, self.heading, self.mount = latitude, heading, mount
         self.evaluations = 0
         self.cache = {}
+        self.rest_key = {}       # kind -> the other kind's design whose windows it also averages (gyro_at_rest)
+        self.gyro_at_rest = False
+
+    def set_rest(self, accel_design):
+        """gyro_at_rest: the gyro designs that follow average the windows of this accel design too."""
+        if "gyro" not in self.kinds or "accel" not in self.kinds or not self.gyro_at_rest:
+            return
+        key = tuple(sorted(accel_design))
+        t = self.windows("accel", accel_design)
+        cands = self.kinds["accel"].candidates
+        self.kinds["gyro"].set_rest_windows([(cands[k], tk) for k, tk in zip(key, t)] if t is not None else None)
+        self.rest_key["gyro"] = key
 
     def upper(self, kind, chosen):
         """Longest window of each candidate: an outer-axis rotation must fit the cable wrap from about home."""
@@ -428,9 +501,9 @@ class _Search:
         return out
 
     def windows(self, kind, chosen):
-        key = (kind, tuple(sorted(chosen)))
+        key = (kind, self.rest_key.get(kind), tuple(sorted(chosen)))
         if key not in self.cache:
-            chosen = key[1]
+            chosen = key[2]
             t = self.kinds[kind].allocate(chosen, self.upper(kind, chosen))
             if t is not None:
                 t = np.ceil(t / WINDOW_STEP_S - 1e-6) * WINDOW_STEP_S
@@ -451,13 +524,15 @@ class _Search:
             cands = self.kinds[kind].candidates
             parts[kind] = [(cands[k], tk) for k, tk in zip(sorted(chosen), t)]
         best = (math.inf, None)
-        for gyro_first in (True, False):
+        orders = [(True, False), (False, False)] + ([(False, True)] if self.gyro_at_rest else [])
+        for gyro_first, attach in orders:
             steps = build_steps(parts.get("accel", []), parts.get("gyro", []), self.limits, self.timing, gyro_first,
-                                self.latitude, self.heading, self.mount, searching=True)
-            proc = _procedure(steps, "candidate", 1e9, self.latitude, self.heading, self.limits)
+                                self.latitude, self.heading, self.mount, searching=True, attach=attach)
+            proc = _procedure(steps, "candidate", 1e9, self.latitude, self.heading, self.limits,
+                              gyro_at_rest=self.gyro_at_rest)
             plan = plan_module.make_plan(proc, self.limits, self.timing, mount=self.mount)
             if not plan.issues and plan.total_time < best[0]:
-                best = (plan.total_time, (parts, gyro_first))
+                best = (plan.total_time, (parts, gyro_first, attach))
         return best
 
     def overhead(self, kind, chosen):
@@ -471,7 +546,9 @@ class _Search:
         total = 0.0
         for c in cands:
             total += 2 * abs(c.rate) / lim.accel + timing.rate_settle_time
-        return total + len({c.inner for c in cands if c.axis == "outer"}) * quarter
+        # An inner angle the poses at rest visit costs no move: the rotation runs there (gyro_at_rest).
+        free = self.kinds[kind].free_inners
+        return total + len({c.inner for c in cands if c.axis == "outer" and c.inner not in free}) * quarter
 
     def proxy(self, kind, chosen):
         """The exchange's objective: allocated window time plus the overhead estimate (inf: cannot reach)."""
@@ -558,39 +635,58 @@ def plan_procedure(targets, layout, noise, limits, timing=plan_module.Timing(), 
     if not kinds:
         raise PlanError("no targets for any triad of the layout")
     search = _Search(kinds, limits, timing, latitude, heading, mount)
-    found = {}
+    # At rest the gyros read their bias and the Earth rate: with a latitude the STATIC windows calibrate them too.
+    search.gyro_at_rest = latitude is not None and "accel" in kinds and "gyro" in kinds
     starts = _starts(kinds)
     for kind, start in (_starts_like(like, kinds) if like is not None else {}).items():
         starts[kind].append(start)
-    for kind, starts in starts.items():
-        found[kind] = []
-        for start in starts:
+
+    def designs(kind):
+        out = []
+        for start in starts[kind]:
             chosen, value = search.improve({kind: start}, kind)
-            if math.isfinite(value) and chosen not in found[kind]:
-                found[kind].append(chosen)
+            if math.isfinite(value) and chosen not in out:
+                out.append(chosen)
                 if log:
                     log(f"{kind}: {len(chosen)} windows, {value:.1f} s of windows and estimated motion")
-    # The designs of each kind combined, timed exactly (the table's profiles, the order of the blocks).
+        return out
+
+    # The designs of each kind combined, timed exactly (the table's profiles, the order of the blocks); with
+    # gyro_at_rest the gyro designs are sought for each accel design, whose windows they average too.
+    combinations = []
+    accel_designs = designs("accel") if "accel" in kinds else [None]
+    for accel in accel_designs:
+        if "gyro" not in kinds:
+            combinations.append({"accel": accel})
+            continue
+        if accel is not None:
+            search.set_rest(accel)
+        for gyro in designs("gyro"):
+            combinations.append({k: v for k, v in (("accel", accel), ("gyro", gyro)) if v is not None})
     selection, best = None, math.inf
-    for combination in itertools.product(*found.values()):
-        trial = dict(zip(found, combination))
+    for trial in combinations:
+        if "accel" in trial:
+            search.set_rest(trial["accel"])
         value, _ = search.steps(trial)
         if value < best:
             selection, best = trial, value
     if selection is None:
         raise PlanError("no design reaches the targets within the table's limits")
+    if "accel" in selection:
+        search.set_rest(selection["accel"])
+    gyro_at_rest = search.gyro_at_rest
     # The allocation is asymptotic in the window noise; the estimator's own prediction decides, windows grow if not.
     for _ in range(6):
         total, found = search.steps(selection)
         if found is None:
             raise PlanError("the planned procedure cannot run within the table's limits")
-        parts, gyro_first = found
+        parts, gyro_first, attach = found
         steps = build_steps(parts.get("accel", []), parts.get("gyro", []), limits, timing, gyro_first, latitude,
-                            heading, mount)
-        proc = _procedure(steps, name, 1.0, latitude, heading, limits, description)
+                            heading, mount, attach=attach)
+        proc = _procedure(steps, name, 1.0, latitude, heading, limits, description, gyro_at_rest)
         plan = plan_module.make_plan(proc, limits, timing, mount=mount)
         time_limit = float(math.ceil((plan.total_time * 1.5 + 60.0) / 10.0) * 10.0)
-        proc = _procedure(steps, name, time_limit, latitude, heading, limits, description)
+        proc = _procedure(steps, name, time_limit, latitude, heading, limits, description, gyro_at_rest)
         plan = plan_module.validate(proc, limits, timing, mount=mount)
         try:
             predicted = design.predict(plan, layout, noise, options)
@@ -603,7 +699,7 @@ def plan_procedure(targets, layout, noise, limits, timing=plan_module.Timing(), 
             kind = layout.triads[triad].kind
             worst[kind] = max([worst[kind]] + [got[label] / sigma for label, sigma in wanted.items()])
         if all(w <= 1.0 + 1e-9 for w in worst.values()):
-            text = procedure_text(steps, name, time_limit, latitude, heading, description)
+            text = procedure_text(steps, name, time_limit, latitude, heading, description, gyro_at_rest)
             final = plan_module.validate(procedure_module.parse(text, name, limits), limits, timing, mount=mount)
             return Result(text, final, predicted, search.evaluations)
         for kind, w in worst.items():
@@ -611,16 +707,21 @@ def plan_procedure(targets, layout, noise, limits, timing=plan_module.Timing(), 
                 for key, t in list(search.cache.items()):
                     if key[0] == kind and t is not None:
                         search.cache[key] = np.ceil(t * w * w * 1.001 / WINDOW_STEP_S - 1e-6) * WINDOW_STEP_S
+        if worst.get("accel", 1.0) > 1.0 and "accel" in selection:
+            search.set_rest(selection["accel"])      # the stretched accel windows are the gyros' too
     raise PlanError("the planned windows do not reach the targets after 6 corrections")
 
 
-def procedure_text(steps, name, time_limit, latitude, heading, description=""):
+def procedure_text(steps, name, time_limit, latitude, heading, description="", gyro_at_rest=False):
     """The procedure file, one flow-style line per step as the shipped procedures are written."""
     lines = [f"# Planned by `autocal plan` (docs/planning.md): {description}".rstrip(": ") if description else
              "# Planned by `autocal plan` (docs/planning.md).",
              f"name: {name}", f"time_limit: {_fmt(time_limit)}"]
     if latitude is not None:
         lines += [f"latitude: {_fmt(latitude)}", f"heading: {_fmt(heading or 0.0)}"]
+    if gyro_at_rest:
+        lines += ["# The STATIC windows calibrate the gyros too: at rest they read the Earth rate (their bias).",
+                  "gyro_at_rest: true"]
     lines.append("steps:")
     for step in steps:
         lines.append("  - " + yaml.safe_dump(step, default_flow_style=True, sort_keys=False, width=1000).strip())

@@ -20,7 +20,8 @@ STEP_FIELDS = {
     # A rotation may name the pose it starts from; otherwise it turns where the table is.
     "ROTATE": (("time",), ("speed_ia", "speed_oa", "pos_ia", "pos_oa", "reference")),
 }
-PROCEDURE_FIELDS = {"name", "time_limit", "latitude", "heading", "steps", "description", "acceptance"}
+PROCEDURE_FIELDS = {"name", "time_limit", "latitude", "heading", "gyro_at_rest", "steps", "description",
+                    "acceptance"}
 # A verification procedure's acceptance limits by kind: the largest residual of calibrated data allowed.
 ACCEPTANCE_FIELDS = {"accel_mg": "mg", "gyro_deg_s": "deg/s"}
 UNITS = {"pos_ia": "deg", "pos_oa": "deg", "speed_ia": "deg/s", "speed_oa": "deg/s", "time": "s",
@@ -96,6 +97,7 @@ class Procedure:
     text: str = ""
     source: str = "<procedure>"
     acceptance: dict | None = None   # {accel_mg, gyro_deg_s}: limits of a verification procedure
+    gyro_at_rest: bool = False       # STATIC windows observe the gyros too (reference: the Earth rate at the pose)
 
     @property
     def sha256(self):
@@ -232,6 +234,14 @@ def from_mapping(data, source="<procedure>", limits=Limits(), text=None):
         if data.get("latitude") is None:
             check.add(None, "heading", data["heading"], "only with latitude",
                       "the Earth rate needs the latitude as well as the heading")
+    gyro_at_rest = data.get("gyro_at_rest", False)
+    if not isinstance(gyro_at_rest, bool):
+        check.add(None, "gyro_at_rest", gyro_at_rest, "true or false", "not a boolean")
+        gyro_at_rest = False
+    elif gyro_at_rest and data.get("latitude") is None:
+        # At rest the gyros read the Earth rate (0.004 deg/s), several times their bias sigma: it must be known.
+        check.add(None, "gyro_at_rest", gyro_at_rest, "only with latitude",
+                  "the gyros' reference at rest is the Earth rate, which needs the latitude")
     description = data.get("description", "")
     if not isinstance(description, str):
         check.add(None, "description", description, "a string", "not a string")
@@ -269,7 +279,8 @@ def from_mapping(data, source="<procedure>", limits=Limits(), text=None):
         text = yaml.safe_dump(data, sort_keys=False)
     return Procedure(name=name, time_limit=time_limit, steps=tuple(steps), latitude=latitude,
                      heading=heading if heading is not None else (0.0 if latitude is not None else None),
-                     description=description, text=text, source=source, acceptance=acceptance)
+                     description=description, text=text, source=source, acceptance=acceptance,
+                     gyro_at_rest=gyro_at_rest)
 
 
 def _step(check, number, raw):

@@ -416,7 +416,8 @@ class Runner:
         return window
 
     def _average(self, run, planned, skip_time):
-        """A window at rest: STATIC -> accel observations, REMOVE_OFFSET -> the gyro offsets."""
+        """A window at rest: STATIC -> accel observations (and gyro ones with gyro_at_rest), REMOVE_OFFSET -> the
+        gyro offsets."""
         step = planned.step
         kind = window_module.KIND_OF_COMMAND[step.command]
         self._open_window(run, kind, step.time, skip_time)
@@ -424,10 +425,18 @@ class Runner:
         triads = self._triads(kind)
         pose = planned.window_pose
         if kind == "accel":
-            reference = planned.reference
+            references = {t.name: planned.reference for t in triads}
+            force = None
+            if planned.gyro_reference is not None:
+                # gyro_at_rest: the gyros average the same frames against the Earth rate at the pose, their
+                # offsets removed as in the rotations; the force (gravity) is the g-sensitivity's input.
+                gyros = self._triads("gyro")
+                triads = triads + gyros
+                references.update({t.name: planned.gyro_reference for t in gyros})
+                force = planned.reference
             spec = window_module.window_spec(step.index, kind, window, self.layout.rate_hz, triads,
-                                             references={t.name: reference for t in triads}, pose=pose,
-                                             speed=(0.0, 0.0))
+                                             references=references, offsets=run.offsets, pose=pose,
+                                             speed=(0.0, 0.0), force=force)
             spec = self._with_epoch(window, spec)
             run.observations.extend(self._evaluate(run, spec, window))
         else:

@@ -4,7 +4,8 @@ import numpy as np
 import yaml
 from calib_solver import observations as obs_module
 
-# Window kinds: STATIC gives accel observations, ROTATE gyro observations, REMOVE_OFFSET gyro offsets.
+# Window kinds: STATIC gives accel observations (and gyro ones, at rest, in a gyro_at_rest procedure), ROTATE
+# gyro observations, REMOVE_OFFSET gyro offsets.
 KIND_OF_COMMAND = {"STATIC": "accel", "ROTATE": "gyro", "REMOVE_OFFSET": "offset"}
 TRIAD_KIND = {"accel": "accel", "gyro": "gyro", "offset": "gyro"}
 
@@ -164,7 +165,7 @@ def evaluate(spec, frames, layout, rejected=None):
             raise obs_module.ObservationError(f"step {spec['step']}: triad {name}: field {missing[0]} is not in the "
                                               f"raw frames (log: false in the layout?)")
         temps = [k for k in temperature_indices(layout, triad) if np.all(np.isfinite(data[:, k]))]
-        floors = [REJECT_FLOOR[TRIAD_KIND[kind]]] * 3 + [REJECT_FLOOR["temp"]] * len(temps)
+        floors = [REJECT_FLOOR[triad.kind]] * 3 + [REJECT_FLOOR["temp"]] * len(temps)
         bad = damaged(np.hstack([samples, data[:, temps]]), floors)
         keep = ~bad
         if bad.any():
@@ -179,9 +180,10 @@ def evaluate(spec, frames, layout, rejected=None):
             results[name] = samples.mean(axis=0) - reference
             continue
         temperature = float(data[keep][:, temps].mean()) if temps else None
+        # Each triad observes as its kind: a STATIC window of a gyro_at_rest procedure holds gyro triads too.
         results.append(obs_module.observation_from_window(
-            spec["step"], kind, name, entry["reference"], samples, spec["rate_hz"], temperature=temperature,
+            spec["step"], triad.kind, name, entry["reference"], samples, spec["rate_hz"], temperature=temperature,
             pose=tuple(spec["pose"]) if "pose" in spec else None,
             speed=tuple(spec["speed"]) if "speed" in spec else None,
-            force=spec.get("force")))
+            force=spec.get("force") if triad.kind == "gyro" else None))
     return results
