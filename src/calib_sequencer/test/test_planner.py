@@ -80,7 +80,9 @@ def test_a_plan_like_six_position_reaches_its_prediction_in_less_time(layout, no
         units = "g" if layout.triads[triad].kind == "accel" else "deg/s"
         got = {label: s for label, s, _ in prediction.parameter_sigmas(predicted[triad].fit, units)}
         assert all(got[label] <= sigma * (1 + 1e-9) for label, sigma in targets.items()), triad
-    assert again.physical_minimum < 0.95 * six_plan.physical_minimum
+    # The gyros average the windows at rest too (their bias for free): the goal, 0.6 of six_position.
+    assert again.procedure.gyro_at_rest
+    assert again.physical_minimum <= 0.6 * six_plan.physical_minimum
     assert all(p.window >= planner.MIN_WINDOW_S for p in again.steps if p.kind)
     assert again.max_wrap <= limits.cable_wrap
 

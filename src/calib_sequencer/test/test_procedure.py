@@ -73,6 +73,9 @@ def test_each_step_error_names_step_field_value_and_limit(step, field, value):
     ({"name": "t", "time_limit": 10, "latitude": 91, "steps": [{"command": "HOME"}]}, "latitude"),
     ({"name": "t", "time_limit": 10, "heading": 10, "steps": [{"command": "HOME"}]}, "heading"),
     ({"name": "t", "time_limit": 10, "speed": 3, "steps": [{"command": "HOME"}]}, "speed"),
+    ({"name": "t", "time_limit": 10, "gyro_at_rest": "yes", "latitude": 49, "steps": [{"command": "HOME"}]},
+     "gyro_at_rest"),
+    ({"name": "t", "time_limit": 10, "gyro_at_rest": True, "steps": [{"command": "HOME"}]}, "gyro_at_rest"),
 ])
 def test_each_procedure_level_error(data, field):
     issues = issues_of(data)
@@ -156,6 +159,28 @@ def test_too_few_independent_poses_to_determine_a_calibration_is_rejected():
     issues = plan_module.make_plan(procedure, LIMITS).issues
     assert [(i.step, i.field) for i in issues] == [(None, "steps")]
     assert "rank 2" in issues[0].value
+
+
+def test_gyro_at_rest_makes_the_static_windows_gyro_observations_of_the_earth_rate():
+    steps = [{"command": "STATIC", "pos_ia": ia, "pos_oa": oa, "time": 2} for ia, oa in
+             ((0, 0), (0, 90), (90, 90), (0, -180))]
+    steps += [{"command": "ROTATE", "speed_ia": 20, "time": 1},
+              {"command": "ROTATE", "pos_ia": 0, "pos_oa": 0, "speed_oa": 20, "time": 1},
+              {"command": "ROTATE", "pos_ia": 90, "pos_oa": 0, "speed_oa": 20, "time": 1}]
+    data = {"name": "t", "time_limit": 200, "latitude": 49.2, "steps": steps}
+    # Three rotations alone cannot separate the gyro bias from its scale ...
+    assert [i.field for i in plan_module.make_plan(from_mapping(data), LIMITS).issues] == ["steps"]
+    # ... the windows at rest, against the Earth rate at their poses, can.
+    plan = plan_module.validate(from_mapping(data | {"gyro_at_rest": True}), LIMITS)
+    at_rest = [p for p in plan.steps if p.gyro_reference is not None]
+    assert len(at_rest) == 4
+    for p in at_rest:
+        np.testing.assert_allclose(p.gyro_reference, plan_module.earth_rate_at_rest(*p.window_pose, 49.2, 0.0))
+        assert 0.004 < np.linalg.norm(p.gyro_reference) < 0.0042      # 15.04 deg/h
+    from calib_sequencer import design
+    windows = design.windows(plan)
+    assert [w.step for w in windows["gyro"]] == [1, 2, 3, 4, 5, 6, 7]
+    assert all(w.speed == (0.0, 0.0) for w in windows["gyro"] if w.step <= 4)
 
 
 # --- the shipped procedures ---------------------------------------------------------------------------

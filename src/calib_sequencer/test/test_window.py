@@ -71,6 +71,29 @@ def test_evaluate_gives_the_solvers_window_average_of_each_triad_with_offset_and
     assert results[1].raw == pytest.approx(data[:, list(LAYOUT.triads["gyro_hi"].indices)].mean(axis=0))
 
 
+def test_a_static_window_of_a_gyro_at_rest_procedure_gives_accel_and_gyro_observations():
+    window = window_module.Window("accel", count=40)
+    window.arm(0)
+    stream = frames(0, 40)
+    for c, v in stream:
+        window.add(c, v, stamp(c))
+    accel, gyros = window_module.triads_of(LAYOUT, "accel"), window_module.triads_of(LAYOUT, "gyro")
+    earth = [0.0028, 0.0, 0.0032]
+    references = {t.name: [0, 0, 1] for t in accel} | {t.name: earth for t in gyros}
+    offsets = {"gyro_lo": np.array([0.1, -0.2, 0.3])}
+    spec = window_module.window_spec(3, "accel", window, LAYOUT.rate_hz, accel + gyros, references=references,
+                                     offsets=offsets, pose=(0, 0), speed=(0, 0), force=(0, 0, 1))
+    results = window_module.evaluate(yaml.safe_load(window_module.dump_spec(spec)), stream, LAYOUT)
+    kinds = {o.triad: o.kind for o in results}
+    assert kinds == {t.name: "accel" for t in accel} | {t.name: "gyro" for t in gyros}
+    data = np.array([v for _, v in stream])
+    lo = next(o for o in results if o.triad == "gyro_lo")
+    np.testing.assert_allclose(lo.raw, data[:, list(LAYOUT.triads["gyro_lo"].indices)].mean(0) - offsets["gyro_lo"])
+    np.testing.assert_array_equal(lo.reference, earth)
+    np.testing.assert_array_equal(lo.force, [0, 0, 1])      # gravity: the g-sensitivity's input
+    assert all(o.force is None for o in results if o.kind == "accel")
+
+
 def test_offset_window_gives_the_bias_beyond_the_earth_rate():
     window = window_module.Window("offset", count=10)
     window.arm(0)
