@@ -179,3 +179,34 @@ def test_a_lost_chunk_inside_a_window_is_refused_naming_the_step(run, tmp_path):
     with pytest.raises(RecalibrationError, match=rf"lost frames of the windows of steps {spec['step']} \(\d+ of "
                                                  rf"{spec['frames']} frames\)"):
         recalibrate.recalibrate(damaged, tmp_path / "o")
+
+
+def test_a_static_window_of_a_gyro_at_rest_run_gives_the_same_observations_offline_as_online():
+    """A STATIC spec that lists the gyro triads too (gyro_at_rest): recalibrate and the sequencer's window.evaluate
+    give each triad its own kind and the same numbers (the run's online observations)."""
+    from autocal_core import recording as recording_file
+    from autocal_core.layout import load_layout
+    from calib_sequencer import window as window_module
+
+    layout = load_layout(LAYOUT)
+    rng = np.random.default_rng(5)
+    counters = np.arange(100, 160)
+    values = rng.normal(size=(counters.size, len(layout.fields)))
+    triads = {t.name: {"fields": list(t.fields), "reference": [0.0, 0.0, 1.0] if t.kind == "accel" else
+                       [0.0028, 0.0, 0.0032]} for t in layout.triads.values()}
+    triads["gyro_lo"]["offset_removed"] = [0.1, -0.2, 0.3]
+    spec = {"step": 2, "kind": "accel", "first_counter": 105, "last_counter": 154, "frames": 50, "rate_hz": 50.0,
+            "triads": triads, "pose": [0.0, 0.0], "speed": [0.0, 0.0], "force": [0.0, 0.0, 1.0]}
+    event = recording_file.StepEvent(0, recording_file.END, 2, 3, "STATIC", "ok", spec)
+    rec = recording_file.RunRecording(pathlib.Path("mem.mcap"), {}, {}, layout, {}, counters, values,
+                                      [f.name for f in layout.fields], counters * 20_000_000, [event],
+                                      recording_file.Salvage(pathlib.Path("mem.mcap")))
+    offline = recalibrate.window_observations(rec)
+    online = window_module.evaluate(spec, list(zip(counters.tolist(), values)), layout)
+    assert [(o.triad, o.kind) for o in offline] == [(o.triad, o.kind) for o in online]
+    assert {o.kind for o in offline if o.triad.startswith("gyro")} == {"gyro"}
+    assert {o.kind for o in offline if o.triad.startswith("acc")} == {"accel"}
+    for a, b in zip(offline, online):
+        np.testing.assert_array_equal(a.raw, b.raw)
+        np.testing.assert_array_equal(a.sem, b.sem)
+        assert (a.force is None) == (b.force is None) == (a.kind == "accel")

@@ -157,11 +157,14 @@ def window_observations(recording: Recording, trim_start=0.0, trim_end=0.0) -> l
                 samples = samples - np.asarray(offset)
             temps = _temperature_indices(layout, entry["fields"]) if layout is not None else []
             temperature = float(data[:, temps].mean()) if temps else None
+            # A STATIC window of a gyro_at_rest procedure holds gyro triads too: each observes as its kind.
+            triad_kind = layout.triads[name].kind if layout is not None and name in layout.triads else None
+            observed = triad_kind if kind != "gyro_angle" and triad_kind in ("accel", "gyro") else kind
             out.append(obsmod.observation_from_window(
-                spec["step"], kind, name, entry["reference"], samples, rate, temperature=temperature,
+                spec["step"], observed, name, entry["reference"], samples, rate, temperature=temperature,
                 pose=tuple(spec["pose"]) if "pose" in spec else None,
                 speed=tuple(spec["speed"]) if "speed" in spec else None,
-                force=spec.get("force")))
+                force=spec.get("force") if obsmod.TRIAD_KIND[observed] == "gyro" else None))
     if not out:
         raise RecalibrationError(f"{recording.bag}: no accel or gyro window to recalibrate")
     return out
