@@ -328,6 +328,27 @@ def test_every_step_kind_runs_in_order_and_averages_the_frames_its_window_holds(
     assert any(p.state == "averaging" and p.live_names for p in rig.report.feedback_seen)
 
 
+def test_a_gyro_at_rest_static_window_observes_the_gyros_too_against_the_earth_rate(rig_factory):
+    rig = rig_factory()
+    proc = from_mapping({"name": "t", "time_limit": 60, "latitude": 49.2, "gyro_at_rest": True, "steps": [
+        {"command": "REMOVE_OFFSET", "time": 0.2}, {"command": "STATIC", "pos_ia": 0, "pos_oa": 90, "time": 0.4}]})
+    run = run_module.Run(proc, plan_module.make_plan(proc, Limits(), TIMING), SETTINGS)
+    assert Execution(rig, run).join() is None
+    offset, static = ends(rig.report)[1], ends(rig.report)[2]
+    earth = plan_module.earth_rate_at_rest(0.0, 90.0, 49.2, 0.0)
+    assert static["kind"] == "accel" and static["force"] == pytest.approx(plan_module.static_reference(0.0, 90.0))
+    assert static["triads"]["gyro_lo"]["reference"] == pytest.approx(earth)
+    assert static["triads"]["gyro_lo"]["offset_removed"] == offset["offsets"]["gyro_lo"]
+    kinds = {o.triad: o.kind for o in run.observations}
+    assert kinds == {"acc1": "accel", "acc2": "accel", "acc3": "accel", "acc4": "accel",
+                     "gyro_lo": "gyro", "gyro_hi": "gyro"}
+    # The same frames re-averaged offline (the replay's path) give the same observations.
+    sent = [(c, v) for c, v, _ in rig.frames.sent]
+    again = window_module.evaluate(static, sent, LAYOUT)
+    assert [(o.triad, o.kind) for o in again] == [(o.triad, o.kind) for o in run.observations]
+    assert np.allclose([o.raw for o in again], [o.raw for o in run.observations])
+
+
 def test_a_static_window_opens_only_after_the_move_and_its_settling_whenever_late_frames_come_in(rig_factory):
     rig = rig_factory(latency=0.25)            # every frame arrives 0.25 s after it was sampled
     run = procedure({"command": "STATIC", "pos_ia": 0, "pos_oa": 90, "time": 0.2})
