@@ -189,35 +189,32 @@ class _Kind:
             hardest[(i, column)] = max(hardest.get((i, column), 0.0), ratio)
         self.hardest = [(i, column, ratio) for (i, column), ratio in hardest.items()]
         self.layout, self.noise, self.options = layout, noise, options
-        self.base = None          # information the windows of the other kind give (gyro_at_rest), per unit rms^2
+        self.rest_rows = None     # gyro_at_rest: the regressors of the other kind's windows at rest ...
+        self.rest_times = None    # ... and their lengths (s), which this kind's allocation may stretch
         self.free_inners = set()  # inner angles the other kind's poses visit: a rotation there needs no move
 
     def set_rest_windows(self, items):
         """gyro_at_rest: the STATIC windows (accel candidate, seconds) the gyros average too, against the Earth rate
-        at their poses; their information is added to every design of this kind (None: no such windows)."""
+        at their poses. Every allocation of this kind counts them, and may lengthen them (at their own cost: no
+        motion) where that is cheaper than rotating longer (None: no such windows)."""
         if not items:
-            self.base, self.free_inners = None, set()
+            self.rest_rows, self.rest_times, self.free_inners = None, None, set()
             return
         windows = [prediction.Window(k, "gyro", np.zeros(3), t, c.poses[0], (0.0, 0.0),
                                      np.array(c.reference, dtype=float)) for k, (c, t) in enumerate(items)]
         name = self.triads[0]
-        x, _, _ = design_matrix(name, prediction.nominal_observations(name, windows, self.noise), self.options)
         # The Earth rate at the poses is far below the rotations' rates: the rows are [~0, 1] (and the force).
-        w = np.array([t for _, t in items], dtype=float) * self.rate
-        self.base = (x * w[:, None]).T @ x
+        self.rest_rows, _, _ = design_matrix(name, prediction.nominal_observations(name, windows, self.noise),
+                                             self.options)
+        self.rest_times = np.array([t for _, t in items], dtype=float)
         self.free_inners = {round(((pose[0] + 180.0) % 360.0) - 180.0, 6) for c, _ in items for pose in c.poses}
 
-    def _info(self, x, w):
-        info = (x * w[:, None]).T @ x
-        return info if self.base is None else info + self.base
-
-    def load(self, chosen, times):
-        """max over checks of sigma^2 / target^2 for windows `times` (s) of the chosen candidates (inf: singular)."""
-        x = self.rows[list(chosen)]
+    def _load(self, x, times):
+        """max over checks of sigma^2 / target^2 for windows of regressors x and lengths `times` (inf: singular)."""
         w = np.asarray(times, dtype=float) * self.rate   # internal samples: information per unit rms^2
-        if not np.all(np.isfinite(w)) or np.any(w <= 0) or (not len(w) and self.base is None):
+        if not len(w) or not np.all(np.isfinite(w)) or np.any(w <= 0):
             return math.inf
-        info = self._info(x, w)
+        info = (x * w[:, None]).T @ x
         try:
             cov = np.linalg.inv(info)
         except np.linalg.LinAlgError:
@@ -226,22 +223,34 @@ class _Kind:
             return math.inf
         return max(cov[c, c] * ratio for _, c, ratio in self.hardest)
 
+    def load(self, chosen, times):
+        """max over checks of sigma^2 / target^2 for windows `times` (s) of the chosen candidates (inf: singular)."""
+        return self._load(self.rows[list(chosen)], times)
+
     def allocate(self, chosen, upper=None):
-        """Window lengths (s) of the chosen candidates that reach every target in the least total time, or None."""
+        """Window lengths (s) of the chosen candidates that reach every target in the least total time, or None.
+
+        With windows at rest (gyro_at_rest), their lengths follow the chosen ones': at least what they had."""
         n = len(chosen)
-        if n < self.rows.shape[1] and self.base is None or n == 0:
+        rest = self.rest_rows is not None
+        if n == 0 or (n < self.rows.shape[1] and not rest):
             return None
-        shortest = np.full(n, MIN_WINDOW_S)
-        load = self.load(chosen, shortest)
+        x = self.rows[list(chosen)]
+        lo = np.full(n, MIN_WINDOW_S)
+        hi = np.full(n, np.inf) if upper is None else np.asarray(upper, dtype=float)
+        if rest:
+            x = np.vstack([x, self.rest_rows])
+            lo = np.concatenate([lo, self.rest_times])
+            hi = np.concatenate([hi, np.full(len(self.rest_times), np.inf)])
+        load = self._load(x, lo)
         if not math.isfinite(load):
             return None
-        hi = np.full(n, np.inf) if upper is None else np.asarray(upper, dtype=float)
-        if np.any(hi < MIN_WINDOW_S):
+        if np.any(hi < lo):
             return None
-        t0 = np.minimum(shortest * max(1.0, load), hi)
+        t0 = np.minimum(lo * max(1.0, load), hi)
         # A feasible start: stretch the windows not at their bound until every target holds.
         for _ in range(100):
-            load = self.load(chosen, t0)
+            load = self._load(x, t0)
             if load <= 1.0:
                 break
             free = t0 < hi - 1e-9
@@ -250,11 +259,10 @@ class _Kind:
             t0 = np.where(free, np.minimum(t0 * load * 1.0001, hi), t0)
         else:
             return None
-        x = self.rows[list(chosen)]
         unit = float(np.mean(t0))        # the solver works on t / unit: well scaled whatever the targets
 
         def constraints(u):
-            info = self._info(x, np.maximum(u, 0.0) * unit * self.rate)
+            info = (x * (np.maximum(u, 0.0) * unit * self.rate)[:, None]).T @ x
             try:
                 cov = np.linalg.inv(info)
             except np.linalg.LinAlgError:     # a trial step of the solver that loses a direction: infeasible
@@ -262,10 +270,10 @@ class _Kind:
             return np.array([1.0 - cov[c, c] * ratio for _, c, ratio in self.hardest])
 
         result = minimize(lambda u: float(np.sum(u)), t0 / unit, jac=lambda u: np.ones_like(u), method="SLSQP",
-                          bounds=[(MIN_WINDOW_S / unit, h / unit if np.isfinite(h) else None) for h in hi],
+                          bounds=[(l / unit, h / unit if np.isfinite(h) else None) for l, h in zip(lo, hi)],
                           constraints=[{"type": "ineq", "fun": constraints}], options={"maxiter": 300, "ftol": 1e-9})
-        t = result.x * unit
-        if not result.success or self.load(chosen, t) > 1.0 + 1e-6 or np.sum(t) > np.sum(t0):
+        t = np.maximum(result.x * unit, lo)
+        if not result.success or self._load(x, t) > 1.0 + 1e-6 or np.sum(t) > np.sum(t0):
             t = t0
         return t
 
@@ -513,7 +521,7 @@ class _Search:
     def steps(self, selection):
         """(physical time, steps) of a selection {kind: chosen indices}; inf when it cannot run."""
         self.evaluations += 1
-        parts = {}
+        parts, rest_times = {}, None
         for kind, chosen in selection.items():
             if not chosen:
                 parts[kind] = []
@@ -523,6 +531,10 @@ class _Search:
                 return math.inf, None
             cands = self.kinds[kind].candidates
             parts[kind] = [(cands[k], tk) for k, tk in zip(sorted(chosen), t)]
+            if len(t) > len(chosen):
+                rest_times = t[len(chosen):]      # gyro_at_rest: the accel windows as the gyros need them
+        if rest_times is not None and parts.get("accel"):
+            parts["accel"] = [(c, max(tk, tr)) for (c, tk), tr in zip(parts["accel"], rest_times)]
         best = (math.inf, None)
         orders = [(True, False), (False, False)] + ([(False, True)] if self.gyro_at_rest else [])
         for gyro_first, attach in orders:
@@ -554,7 +566,11 @@ class _Search:
         """The exchange's objective: allocated window time plus the overhead estimate (inf: cannot reach)."""
         t = self.windows(kind, chosen)
         self.evaluations += 1
-        return math.inf if t is None else float(np.sum(t)) + self.overhead(kind, chosen)
+        if t is None:
+            return math.inf
+        rest = self.kinds[kind].rest_times
+        extra = 0.0 if rest is None else float(np.sum(rest))      # what the windows at rest had anyway
+        return float(np.sum(t)) - extra + self.overhead(kind, chosen)
 
     def improve(self, selection, kind, max_rounds=30):
         """Greedy exchange for one kind on the Fisher information: drop a candidate, else swap one in for one out
