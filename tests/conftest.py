@@ -1,6 +1,8 @@
 """Test-wide fixtures: every ROS participant of a test run stays on loopback in the run's own domain."""
 
+import importlib.util
 import os
+import pathlib
 
 import pytest
 
@@ -13,6 +15,14 @@ _ros = ros_environment()
 for _name in [k for k in os.environ if k.startswith("ROS_") and k not in _ros]:
     del os.environ[_name]
 os.environ.update({k: v for k, v in _ros.items() if k.startswith(("RMW_", "FASTRTPS_", "FASTDDS_", "ROS_"))})
+
+# The store's throwaway PostgreSQL cluster (pg_cluster, pg_url), one implementation: its package's fixtures.
+_spec = importlib.util.spec_from_file_location(
+    "autocal_store_test_fixtures",
+    pathlib.Path(__file__).resolve().parents[1] / "src" / "autocal_store" / "test" / "conftest.py")
+_store_fixtures = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(_store_fixtures)
+pg_cluster, pg_url = _store_fixtures.pg_cluster, _store_fixtures.pg_url
 
 
 @pytest.fixture

@@ -1,4 +1,4 @@
-"""Two simulated rigs calibrating at once in one ROS domain (--rig): neither sees the other's data."""
+"""Two simulated rigs calibrating at once in one ROS domain (--rig): neither sees the other's data, both land in one store."""
 
 import numpy as np
 import yaml
@@ -18,10 +18,11 @@ def _z_scores(run):
                             / np.asarray(t.fit["matrix_sigma"])).ravel() for name, t in calibration.triads.items()])
 
 
-def test_two_rigs_in_one_domain_calibrate_at_once_without_crosstalk(tmp_path):
-    # Both in this test's ROS domain (rostest_support's environment), each under its own namespace.
+def test_two_rigs_in_one_domain_calibrate_at_once_without_crosstalk(tmp_path, pg_url):
+    # Both in this test's ROS domain (rostest_support's environment), each under its own namespace,
+    # both writing to one PostgreSQL store (a fresh database: both commands create its tables at once).
     rigs = {name: Command("calibrate", "--sim", "--rig", name, "--procedure", SHORT, "--seed", seed,
-                          "--out", tmp_path / name, "--unit", f"unit_{name}", cwd=tmp_path)
+                          "--out", tmp_path / name, "--unit", f"unit_{name}", "--store", pg_url, cwd=tmp_path)
             for name, seed in (("rig_a", 3), ("rig_b", 4))}
     try:
         codes = {name: cmd.wait(900) for name, cmd in rigs.items()}
@@ -52,6 +53,16 @@ def test_two_rigs_in_one_domain_calibrate_at_once_without_crosstalk(tmp_path):
         # Its calibration is that of its own simulated unit (its seed): the truth rule of the suite.
         z = _z_scores(run)
         assert z.size == 72 and np.sum(np.abs(z) > 3) <= 2 and np.all(np.abs(z) <= 4.5), np.round(z, 2)
+
+    # One store, both calibrations, each under its unit with its rig's name and its own run.
+    from autocal_store.store import Store
+    with Store(pg_url) as store:
+        assert sorted(name for name, _, _ in store.units()) == ["unit_rig_a", "unit_rig_b"]
+        for name, cmd in rigs.items():
+            records = store.records(f"unit_{name}")
+            assert len(records) == 1, records
+            assert records[0].rig.startswith(f"{name}: simulated rig"), records[0].rig
+            assert records[0].run == run_directory(cmd.text).name
 
 
 def test_the_console_of_a_rig_lives_in_its_namespace(ros_context, tmp_path):

@@ -94,10 +94,13 @@ def software_version():
 
 
 def rig_name(args):
+    """The rig as the store records it; a named rig (--rig) first by its name, as the lab knows it."""
     if getattr(args, "sim", False):
         seed = getattr(args, "seed", None)
-        return f"simulated rig (rig_sim{'' if seed is None else f', seed {seed}'})"
-    return f"{socket.gethostname()}: table {args.table_port}, sensor unit {args.imu_port}"
+        what = f"simulated rig (rig_sim{'' if seed is None else f', seed {seed}'})"
+    else:
+        what = f"{socket.gethostname()}: table {args.table_port}, sensor unit {args.imu_port}"
+    return f"{args.rig}: {what}" if getattr(args, "rig", None) else what
 
 
 def layout_imus(layout_path):
