@@ -1,4 +1,10 @@
-"""Two simulated rigs calibrating at once in one ROS domain (--rig): neither sees the other's data, both land in one store."""
+"""Two simulated rigs at once in one ROS domain (--rig): neither sees the other's data, both land in one store,
+one console lists both and shows each."""
+
+import json
+import re
+import urllib.error
+import urllib.request
 
 import numpy as np
 import yaml
@@ -88,3 +94,72 @@ def test_the_console_of_a_rig_lives_in_its_namespace(ros_context, tmp_path):
     finally:
         probe.destroy_node()
         console.kill()
+
+
+def _api(url, method="GET", body=None):
+    """(status, JSON answer) of one call of the console's API, as one script client."""
+    data = None if body is None else json.dumps(body).encode()
+    headers = {"X-Console-Client": "lab-test", **({"Content-Type": "application/json"} if body is not None else {})}
+    try:
+        with urllib.request.urlopen(urllib.request.Request(url, data=data, method=method, headers=headers),
+                                    timeout=10) as response:
+            return response.status, json.loads(response.read())
+    except urllib.error.HTTPError as exc:
+        return exc.code, json.loads(exc.read())
+
+
+def test_the_console_lists_the_rigs_it_sees_and_shows_each_without_crosstalk(tmp_path):
+    from rostest_support import wait_for
+    rigs = {name: Command("up", "--sim", "--rig", name, cwd=tmp_path) for name in ("rig_a", "rig_b")}
+    console = Command("console", "--attach", "--rig", "rig_a", "--http-port", 0, "--out", tmp_path / "runs",
+                      cwd=tmp_path)
+    try:
+        url = wait_for(lambda: re.search(r"operator console at (http://\S+/)", console.text), 120,
+                       message="the console's URL", interval=0.1).group(1)
+
+        def listed():
+            status, answer = _api(url + "api/rigs")
+            return status == 200 and {r["name"]: r["nodes"] for r in answer["rigs"] if r["seen"]} == {
+                "rig_a": ["imu_bridge", "rotary_table"], "rig_b": ["imu_bridge", "rotary_table"]} and answer
+        answer = wait_for(listed, 120, message="both rigs listed", interval=0.2)
+        assert answer["shown"] == "rig_a"     # at first, its own namespace's
+
+        def state(rig, ready=lambda s: True):
+            status, s = _api(url + "api/state")
+            return (status == 200 and s["rig"] == {"name": rig, "namespace": f"/{rig}"} and s["table"]
+                    and s["link"]["frames"] > 20 and s["limits"] and ready(s) and s)
+
+        # rig_a: homed, then turning; rig_b stays where it started (not homed, at rest).
+        wait_for(lambda: state("rig_a"), 60, message="rig_a's state")
+        assert _api(url + "api/table/home", "POST", {"rig": "rig_a"})[0] == 200
+        wait_for(lambda: state("rig_a", lambda s: s["table"]["homed"] and not s["table"]["moving"]), 60,
+                 message="rig_a homed")
+        status, answer = _api(url + "api/table/rotate", "POST", {"rate_ia": 10, "rate_oa": 0, "time": 0, "rig": "rig_a"})
+        assert status == 200 and answer["rig"] == "rig_a", answer
+        wait_for(lambda: state("rig_a", lambda s: s["table"]["inner"]["moving"]), 30, message="rig_a turning")
+
+        status, answer = _api(url + "api/rigs/shown", "POST", {"rig": "rig_b"})
+        assert status == 200 and answer["shown"] == "rig_b", answer
+        # rig_b's own state: standing, not homed, its frames only (one unit's rate, as its bridge counts it).
+        b = wait_for(lambda: state("rig_b", lambda s: s["link"]["frame_rate_hz"] > 0 and s["table"]["homed"] is not None
+                                   and "frame_rate_hz" in s["link"]["bridge"]), 60, message="rig_b's state")
+        assert not b["table"]["moving"] and b["table"]["homed"] is False and b["table"]["inner"]["position"] == 0, b
+        bridge_rate = float(b["link"]["bridge"]["frame_rate_hz"])
+        assert abs(b["link"]["frame_rate_hz"] - bridge_rate) <= 0.3 * bridge_rate, b["link"]
+        # A page's action for the rig it showed is refused once the console shows another one.
+        status, answer = _api(url + "api/table/rotate", "POST", {"rate_ia": 5, "rate_oa": 0, "time": 0, "rig": "rig_a"})
+        assert (status, answer["error"]) == (409, "rig_changed"), answer
+        assert _api(url + "api/stop", "POST", {"rig": "rig_x"})[1]["error"] == "no_rig"
+        # STOP addresses the rig shown, and says which: rig_a turns on.
+        status, answer = _api(url + "api/stop", "POST", {})
+        assert status == 200 and answer["success"] and answer["rig"] == "rig_b", answer
+
+        assert _api(url + "api/rigs/shown", "POST", {"rig": "rig_a"})[0] == 200
+        a = wait_for(lambda: state("rig_a", lambda s: s["table"]["homed"] is not None), 60, message="rig_a again")
+        assert a["table"]["inner"]["moving"] and abs(a["table"]["inner"]["rate"] - 10) < 0.5, a["table"]
+        status, answer = _api(url + "api/stop", "POST", {"rig": "rig_a"})
+        assert status == 200 and answer["rig"] == "rig_a", answer
+        wait_for(lambda: state("rig_a", lambda s: not s["table"]["moving"]), 30, message="rig_a stopped")
+    finally:
+        for cmd in (console, *rigs.values()):
+            cmd.kill()

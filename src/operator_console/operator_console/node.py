@@ -1,4 +1,4 @@
-"""The operator_console node: listens to the rig, calls the table and the sequencer, serves the page (server.py)."""
+"""The operator_console node: finds the rigs, listens to the one shown, calls its table and sequencer, serves the page."""
 
 import os
 import pathlib
@@ -22,13 +22,14 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rotary_table.limits import PARAMETER_OF
 from std_srvs.srv import Trigger
 
-from operator_console import access, manual, progress, runs
+from operator_console import access, manual, progress, rigs, runs
 from operator_console.frames import FrameReader
 from operator_console.manual import ApiError
 from operator_console.server import ConsoleServer
 from operator_console.state import ConsoleState
 
 ANSWER_TIMEOUT_S = 5.0       # a goal's acceptance, the stop service's answer
+DISCOVERY_PERIOD_S = 1.0     # how often the graph is searched for rigs
 PARAMS = (
     Param("bind", "127.0.0.1", "address the page is served on; any but loopback needs the token", read_only=True),
     Param("http_port", 8080, "port of the page (0: any free port)", (0, 65535), read_only=True),
@@ -54,8 +55,57 @@ def _wait(future, timeout):
     return done.wait(timeout)
 
 
+class RigLink:
+    """The console's subscriptions and clients of the one rig it shows, each message into that rig's own state.
+
+    Made when the rig is chosen, destroyed when another one is: a message of another rig never reaches
+    this state (no crosstalk by construction), and only the shown rig's frames cost the console CPU.
+    """
+
+    def __init__(self, node, namespace, state):
+        self.node, self.namespace, self.state = node, namespace, state
+        name = lambda relative: rigs.topic(namespace, relative)  # noqa: E731
+        self.actions = {"home": ActionClient(node, Home, name("table/home")),
+                        "move_to": ActionClient(node, MoveTo, name("table/move_to")),
+                        "rotate": ActionClient(node, Rotate, name("table/rotate")),
+                        "run_procedure": ActionClient(node, RunProcedure, name("calibration/run_procedure"))}
+        self.params_client = node.create_client(GetParameters, name("rotary_table/get_parameters"))
+        self.limits_pending = False
+        self.frame_reader = FrameReader()
+        self.subscriptions = [
+            node.create_subscription(TableState, name("table/state"), self._on_table, 10),
+            # Best effort: a slow console never holds the bridge's publisher back.
+            # Its bytes (raw): unpacked in place by FrameReader, the frames' rate costs no message objects.
+            node.create_subscription(RawFrame, name("imu/raw_frame"), self._on_frame,
+                                     QoSProfile(depth=200, reliability=ReliabilityPolicy.BEST_EFFORT), raw=True),
+            node.create_subscription(DiagnosticArray, name("diagnostics"), self._on_diagnostics, 20)]
+
+    def _on_table(self, msg):
+        self.state.on_table(msg)
+        if self.node.foxglove is not None:
+            self.node.foxglove.on_table(msg, self.state.homed)
+
+    def _on_frame(self, data):
+        names, values, counter, lost = self.frame_reader.read(data)
+        self.state.on_frame(names, values, lost)
+        if self.node.foxglove is not None:
+            self.node.foxglove.on_frame(names, values, counter, lost)
+
+    def _on_diagnostics(self, msg):
+        self.state.on_diagnostics([(s.name, s.level[0] if isinstance(s.level, bytes) else s.level, s.message,
+                                    {kv.key: kv.value for kv in s.values}) for s in msg.status])
+
+    def destroy(self):
+        """On the executor's thread: no callback of this rig runs after it."""
+        for subscription in self.subscriptions:
+            self.node.destroy_subscription(subscription)
+        for client in self.actions.values():
+            client.destroy()
+        self.node.destroy_client(self.params_client)
+
+
 class ConsoleNode(Node):
-    """One more node of the rig's graph; every page action goes through here."""
+    """One more node of the lab's graph; shows one rig at a time (at first its own namespace's)."""
 
     def __init__(self):
         super().__init__("operator_console")
@@ -68,8 +118,8 @@ class ConsoleNode(Node):
         except (LayoutError, OSError) as exc:
             raise ValueError(f"layout_file: {exc}") from None
         logged = [f for f in layout.fields if f.log]
-        self.state = ConsoleState([f.name for f in logged if f.show and f.kind != "temp"],
-                                  [f.name for f in logged if f.kind == "temp"])
+        self._fields = ([f.name for f in logged if f.show and f.kind != "temp"],
+                        [f.name for f in logged if f.kind == "temp"])
         self.control = access.Control()
         share = pathlib.Path(get_package_share_directory("operator_console"))
         self.api_doc = share / "console.md"
@@ -77,25 +127,17 @@ class ConsoleNode(Node):
         self._run = None             # (goal handle, started monotonic) of the console's own run
         self._run_started = None
 
-        self.stop_client = self.create_client(Trigger, "table/stop")
-        self.actions = {"home": ActionClient(self, Home, "table/home"),
-                        "move_to": ActionClient(self, MoveTo, "table/move_to"),
-                        "rotate": ActionClient(self, Rotate, "table/rotate"),
-                        "run_procedure": ActionClient(self, RunProcedure, "calibration/run_procedure")}
-        self.params_client = self.create_client(GetParameters, "rotary_table/get_parameters")
-        self._limits_pending = False
         self.foxglove = None
         if p["foxglove"]:
             from operator_console.foxglove_live import FoxgloveLive
             self.foxglove = FoxgloveLive("127.0.0.1", p["foxglove_port"])
             self.get_logger().info(f"Foxglove server at ws://127.0.0.1:{self.foxglove.port}")
-        self.create_subscription(TableState, "table/state", self._on_table, 10)
-        # Best effort: a slow console never holds the bridge's publisher back.
-        # Its bytes (raw): unpacked in place by FrameReader, the frames' rate costs no message objects.
-        self.frame_reader = FrameReader()
-        self.create_subscription(RawFrame, "imu/raw_frame", self._on_frame,
-                                 QoSProfile(depth=200, reliability=ReliabilityPolicy.BEST_EFFORT), raw=True)
-        self.create_subscription(DiagnosticArray, "diagnostics", self._on_diagnostics, 20)
+        # The rigs: every one found gets a table/stop client at once (a STOP never waits for discovery);
+        # the shown one (at first the console's own namespace) its subscriptions and other clients.
+        self._found = {}               # namespace -> rig node names, as last discovered
+        self.stop_clients = {}
+        self.link = self._link(self.get_namespace())
+        self.create_timer(DISCOVERY_PERIOD_S, self._discover)
         self.create_timer(2.0, self._ask_limits)
 
         token = None
@@ -114,37 +156,84 @@ class ConsoleNode(Node):
             os.replace(tmp, p["url_file"])
         self.get_logger().info(f"operator console at {url}")
 
-    # ---- subscriptions --------------------------------------------------------------------------
+    # ---- the rigs --------------------------------------------------------------------------------
 
-    def _on_table(self, msg):
-        self.state.on_table(msg)
-        if self.foxglove is not None:
-            self.foxglove.on_table(msg, self.state.homed)
+    @property
+    def state(self):
+        """The shown rig's state (ConsoleState)."""
+        return self.link.state
 
-    def _on_frame(self, data):
-        names, values, counter, lost = self.frame_reader.read(data)
-        self.state.on_frame(names, values, lost)
-        if self.foxglove is not None:
-            self.foxglove.on_frame(names, values, counter, lost)
+    def _stop_client(self, namespace):
+        if namespace not in self.stop_clients:
+            self.stop_clients[namespace] = self.create_client(Trigger, rigs.topic(namespace, "table/stop"))
+        return self.stop_clients[namespace]
 
-    def _on_diagnostics(self, msg):
-        self.state.on_diagnostics([(s.name, s.level[0] if isinstance(s.level, bytes) else s.level, s.message,
-                                    {kv.key: kv.value for kv in s.values}) for s in msg.status])
+    def _link(self, namespace):
+        self._stop_client(namespace)
+        return RigLink(self, namespace, ConsoleState(*self._fields, rig=namespace))
+
+    def _discover(self):
+        nodes = self.get_node_names_and_namespaces()
+        topics = [t for t in rigs.rig_topic_candidates(name for name, _ in self.get_topic_names_and_types())
+                  if self.count_publishers(t) > 0]
+        found = rigs.discover(nodes, topics)
+        for namespace in found:
+            self._stop_client(namespace)
+        with self._lock:
+            self._found = found
+
+    def rig_list(self):
+        """GET /api/rigs, and each push: every rig found, the shown one marked."""
+        with self._lock:
+            found = dict(self._found)
+        return rigs.listing(found, self.link.namespace)
+
+    def _resolve_rig(self, body):
+        value = body.get("rig") if isinstance(body, dict) else None
+        with self._lock:
+            found = dict(self._found)
+        try:
+            return rigs.resolve(value, found, self.link.namespace)
+        except ValueError as exc:
+            raise ApiError(404, "no_rig", str(exc)) from None
+
+    def _check_rig(self, body):
+        """A page's action names the rig it shows: refused when the console has switched to another since."""
+        namespace = self._resolve_rig(body)
+        if namespace != self.link.namespace:
+            raise ApiError(409, "rig_changed", f"this request is for rig {rigs.name_of(namespace)!r}, but the "
+                                               f"console shows {rigs.name_of(self.link.namespace)!r} now")
+        return {k: v for k, v in body.items() if k != "rig"} if isinstance(body, dict) else body
+
+    def show_rig(self, body):
+        """POST /api/rigs/shown {rig}: the console's view, goals and STOP go to that rig from now on."""
+        if not isinstance(body, dict) or set(body) != {"rig"}:
+            raise ApiError(400, "bad_request", "the body must be {\"rig\": NAME} (\"\": the root namespace)")
+        namespace = self._resolve_rig(body)
+        self._no_run()
+        if namespace != self.link.namespace:
+            def switch():
+                old, self.link = self.link, self._link(namespace)
+                old.destroy()
+            self._on_executor(switch, "show rig")
+            self.get_logger().info(f"showing rig {namespace}")
+        return {"shown": rigs.name_of(namespace), "rigs": self.rig_list()}
 
     def _ask_limits(self):
         """The table node's own limits (its parameters), asked until it answers, then now and then again."""
-        if self._limits_pending or not self.params_client.service_is_ready():
+        link = self.link
+        if link.limits_pending or not link.params_client.service_is_ready():
             return
-        self._limits_pending = True
+        link.limits_pending = True
         names = list(PARAMETER_OF.values())
-        future = self.params_client.call_async(GetParameters.Request(names=names))
+        future = link.params_client.call_async(GetParameters.Request(names=names))
 
         def done(f):
-            self._limits_pending = False
+            link.limits_pending = False
             try:
                 values = {n: parameter_value_to_python(v) for n, v in zip(names, f.result().values)}
                 from calib_sequencer.procedure import table_limits
-                self.state.set_limits(table_limits({}, values))
+                link.state.set_limits(table_limits({}, values))
             except Exception as exc:  # noqa: BLE001 - keep the last limits, say why
                 self.get_logger().warning(f"table limits not read: {exc}")
         future.add_done_callback(done)
@@ -154,22 +243,30 @@ class ConsoleNode(Node):
 
     # ---- the table ------------------------------------------------------------------------------
 
-    def stop_async(self):
-        """table/stop (AB on the wire): any page, any time; the request leaves at once, the answer is the future's."""
-        if not self.stop_client.service_is_ready():   # no waiting here: this runs on the server's event loop
-            raise ApiError(503, "no_table", "no table/stop service: is the rotary_table node running?")
-        return self.stop_client.call_async(Trigger.Request())
+    def stop_async(self, body=None):
+        """table/stop (AB on the wire) of the rig the body names (`rig`; none: the shown one): any page, any time.
+
+        The request leaves at once; returns (future, rig name), the answer is the future's. A page names
+        the rig it shows, so a STOP pressed just as the console switched still stops the rig the operator saw.
+        """
+        namespace = self._resolve_rig(body)
+        client = self.stop_clients.get(namespace)
+        service = rigs.topic(namespace, "table/stop")
+        if client is None or not client.service_is_ready():   # no waiting here: this runs on the server's loop
+            raise ApiError(503, "no_table", f"no {service} service: is the rotary_table node running?",
+                           rig=rigs.name_of(namespace))
+        return client.call_async(Trigger.Request()), rigs.name_of(namespace)
 
     @staticmethod
-    def stop_answer(future):
+    def stop_answer(future, rig=None):
         answer = future.result()
-        return {"success": bool(answer.success), "message": answer.message}
+        return {"success": bool(answer.success), "message": answer.message, "rig": rig}
 
     def stop(self):
-        future = self.stop_async()
+        future, rig = self.stop_async()
         if not _wait(future, ANSWER_TIMEOUT_S):
             raise ApiError(504, "no_answer", f"table/stop did not answer within {ANSWER_TIMEOUT_S:g} s")
-        return self.stop_answer(future)
+        return self.stop_answer(future, rig)
 
     def _no_run(self):
         with self._lock:
@@ -202,7 +299,7 @@ class ConsoleNode(Node):
 
     def _send(self, name, goal, feedback=None):
         """Sends a goal; (handle, result future) once it is accepted, ApiError otherwise."""
-        client = self.actions[name]
+        client = self.link.actions[name]
         if not client.server_is_ready() and not client.wait_for_server(timeout_sec=1.0):
             server = "calibration/run_procedure" if name == "run_procedure" else f"table/{name}"
             raise ApiError(503, "no_server", f"no action server {server}: is its node running?")
@@ -218,26 +315,29 @@ class ConsoleNode(Node):
 
     def _manual(self, name, goal, what):
         self._no_run()
+        state = self.state
         handle, result = self._send(name, goal)
-        self.state.set_last_goal({"goal": name, "what": what, "status": "running", "message": ""})
+        state.set_last_goal({"goal": name, "what": what, "status": "running", "message": ""})
 
         def done(f):
             result = f.result()
-            self.state.set_last_goal({"goal": name, "what": what, "status": STATUS.get(result.status, "ended"),
-                                      "message": result.result.message})
+            state.set_last_goal({"goal": name, "what": what, "status": STATUS.get(result.status, "ended"),
+                                 "message": result.result.message})
         result.add_done_callback(done)
-        return {"accepted": True, "goal": name, "what": what}
+        return {"accepted": True, "goal": name, "what": what, "rig": rigs.name_of(state.rig)}
 
     def home(self, body):
-        manual.check_home(body)
+        manual.check_home(self._check_rig(body))
         return self._manual("home", Home.Goal(), "home")
 
     def move(self, body):
+        body = self._check_rig(body)
         ia, oa, speed = manual.check_move(body, self.state.limits)
         return self._manual("move_to", MoveTo.Goal(inner_angle=ia, outer_angle=oa, speed=speed),
                             f"move to IA {ia:g} deg, OA {oa:g} deg" + (f" at {speed:g} deg/s" if speed else ""))
 
     def rotate(self, body):
+        body = self._check_rig(body)
         table = self.state.table_snapshot()
         ria, roa, duration = manual.check_rotate(body, self.state.limits, table and table["outer_wrap"])
         return self._manual("rotate", Rotate.Goal(inner_rate=ria, outer_rate=roa, duration=duration),
@@ -256,11 +356,13 @@ class ConsoleNode(Node):
 
     def validate(self, body):
         from calib_sequencer.plan import Timing
+        body = self._check_rig(body)
         path = runs.resolve((body or {}).get("procedure"), self.output_root)
         return dict(runs.validate(path, self._limits(), Timing()), procedure=body["procedure"])
 
     def start_run(self, body):
         from calib_sequencer.plan import Timing
+        body = self._check_rig(body)
         procedure_id = (body or {}).get("procedure")
         path = runs.resolve(procedure_id, self.output_root)
         checked = runs.validate(path, self._limits(), Timing())
@@ -269,29 +371,28 @@ class ConsoleNode(Node):
         self._no_run()
         self.output_root.mkdir(parents=True, exist_ok=True)
         run = progress.started(procedure_id, checked)
-        self.state.set_run(run)
+        state = self.state
+        state.set_run(run)
         goal = RunProcedure.Goal(procedure_file=str(path), output_root=str(self.output_root), unit_name=self.unit_name)
         with self._lock:
             self._run_started = time.time()
         try:
-            handle, result = self._send("run_procedure", goal, self._on_run_feedback)
+            handle, result = self._send("run_procedure", goal,
+                                        lambda m: state.update_run(**progress.from_feedback(m.feedback)))
         except ApiError as exc:
-            self.state.update_run(status="failed", message=exc.detail)
+            state.update_run(status="failed", message=exc.detail)
             raise
         with self._lock:
             self._run = handle
-        self.state.update_run(status="running")
-        result.add_done_callback(self._on_run_result)
+        state.update_run(status="running")
+        result.add_done_callback(lambda f: self._on_run_result(f, state))
         return {"accepted": True, "procedure": procedure_id, "steps": checked["steps"],
-                "planned_s": checked["planned_s"]}
+                "planned_s": checked["planned_s"], "rig": rigs.name_of(state.rig)}
 
-    def _on_run_feedback(self, message):
-        self.state.update_run(**progress.from_feedback(message.feedback))
-
-    def _on_run_result(self, future):
+    def _on_run_result(self, future, state):
         response = future.result()
         status = STATUS.get(response.status, "failed")
-        self.state.update_run(**progress.from_result(status, response.result, self.get_logger().warning))
+        state.update_run(**progress.from_result(status, response.result, self.get_logger().warning))
         with self._lock:
             self._run = None
 
@@ -299,6 +400,7 @@ class ConsoleNode(Node):
         """Stops the table first (AB), then cancels the run, which closes its recording."""
         with self._lock:
             handle = self._run
+        self._check_rig(body)
         if handle is None:
             raise ApiError(404, "no_run", "no run of this console is in progress")
         answer = self.stop()

@@ -39,8 +39,9 @@ async def _body(request):
 class ConsoleServer:
     """Routes to a backend (the node) that does the ROS side; blocking backend calls run off the event loop.
 
-    backend: state (ConsoleState), control (access.Control), output_root, api_doc (path or None), and
-    stop_async(), stop_answer(future), stop(), home(), move(body), rotate(body), procedures(), validate(body), start_run(body), cancel_run(),
+    backend: state (ConsoleState of the shown rig), control (access.Control), output_root, api_doc (path or
+    None), and stop_async(body) -> (future, rig), stop_answer(future, rig), stop(), home(body), move(body),
+    rotate(body), procedures(), validate(body), start_run(body), cancel_run(body), rig_list(), show_rig(body),
     each returning JSON data or raising ApiError.
     """
 
@@ -92,6 +93,8 @@ class ConsoleServer:
         r.add_get("/login", self.login)
         r.add_get("/api", self.api_doc)
         r.add_get("/api/state", self.get_state)
+        r.add_get("/api/rigs", self.get_rigs)
+        r.add_post("/api/rigs/shown", self.call("show_rig"))
         r.add_post("/api/stop", self.stop)
         r.add_post("/api/table/home", self.call("home"))
         r.add_post("/api/table/move", self.call("move"))
@@ -132,12 +135,17 @@ class ConsoleServer:
         state["control"] = self._control_info(_client(request))
         return _json(state)
 
+    async def get_rigs(self, request):
+        rigs = self.backend.rig_list()
+        return _json({"rigs": rigs, "shown": next(r["name"] for r in rigs if r["shown"])})
+
     async def stop(self, request):
-        """Anyone may STOP, control or not. The request is sent from here at once (no worker thread in
-        between: this is the latency that matters); the answer arrives through the node's executor."""
-        await _body(request)
+        """Anyone may STOP, control or not, the rig its body names (`rig`) or the shown one. The request is
+        sent from here at once (no worker thread in between: this is the latency that matters); the
+        answer arrives through the node's executor."""
+        body = await _body(request)
         loop = asyncio.get_running_loop()
-        future = self.backend.stop_async()
+        future, rig = self.backend.stop_async(body)
         answered = loop.create_future()
         future.add_done_callback(lambda _: loop.call_soon_threadsafe(
             lambda: answered.done() or answered.set_result(None)))
@@ -145,7 +153,7 @@ class ConsoleServer:
             await asyncio.wait_for(answered, 5.0)
         except asyncio.TimeoutError:
             raise ApiError(504, "no_answer", "table/stop did not answer within 5 s") from None
-        return _json(self.backend.stop_answer(future))
+        return _json(self.backend.stop_answer(future, rig))
 
     def call(self, name, needs_control=True):
         async def handler(request):
@@ -218,7 +226,8 @@ class ConsoleServer:
             samples = self.backend.state.drain_samples()
             if not self.sockets:
                 continue
-            shared = json.dumps({"state": self.backend.state.snapshot(), "samples": samples}, allow_nan=False)
+            shared = json.dumps({"state": self.backend.state.snapshot(), "samples": samples,
+                                 "rigs": self.backend.rig_list()}, allow_nan=False)
             holder = self.backend.control.current()
             for ws, client in list(self.sockets.items()):
                 control = json.dumps({"held": holder is not None, "mine": holder == client})

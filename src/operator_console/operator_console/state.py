@@ -48,8 +48,9 @@ class SampleBuffer:
 class ConsoleState:
     """Everything the page shows, updated from ROS callbacks and read as JSON by the server (one lock)."""
 
-    def __init__(self, shown_fields=(), temperature_fields=(), clock=time.monotonic):
+    def __init__(self, shown_fields=(), temperature_fields=(), clock=time.monotonic, rig="/"):
         self._lock = threading.Lock()
+        self.rig = rig                 # the namespace of the rig this is the state of
         self._clock = clock
         self.shown = list(shown_fields)
         self.temperatures = list(temperature_fields)
@@ -168,7 +169,8 @@ class ConsoleState:
                 limits = {"inner_min": lim.inner_min, "inner_max": lim.inner_max, "outer_min": lim.outer_min,
                           "outer_max": lim.outer_max, "max_speed": lim.max_speed, "min_speed": lim.min_speed,
                           "cable_wrap": lim.cable_wrap, "travel_speed": lim.travel_speed}
-            return {"table": table, "link": link, "diagnostics": diagnostics,
+            return {"rig": {"name": self.rig.strip("/"), "namespace": self.rig},
+                    "table": table, "link": link, "diagnostics": diagnostics,
                     "run": dict(self.run) if self.run else None, "last_goal": self.last_goal, "limits": limits,
                     "fields": {"shown": self.shown, "temperatures": self.temperatures}}
 

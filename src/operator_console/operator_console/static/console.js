@@ -49,10 +49,35 @@ function errorText(answer) {
   return `refused (${answer.status} ${d.error || ""}): ${d.detail || ""}` + (d.limit ? ` [limit: ${d.limit}]` : "");
 }
 
-// ---- STOP: the button and the Escape key, both straight to /api/stop ----------------------------
+// ---- the rigs: the console shows one; every action names it, so none reaches a rig this page does not show ----
+let shownRig = null;                 // {name, namespace} of the rig this page shows, from the pushes
+const rigLabel = (name) => (name === "" ? "(root)" : name);
+function showRigs(rigs) {
+  const select = $("rig");
+  const key = JSON.stringify(rigs.map((r) => [r.name, r.seen, r.shown]));
+  if (select.dataset.key === key) return;
+  select.dataset.key = key;
+  select.replaceChildren();
+  for (const r of rigs) {
+    const option = document.createElement("option");
+    option.value = r.name;
+    option.textContent = rigLabel(r.name) + (r.seen ? "" : " (not seen)");
+    option.selected = r.shown;
+    select.appendChild(option);
+  }
+}
+$("rig").addEventListener("change", async () => {
+  const answer = await api("POST", "/api/rigs/shown", { rig: $("rig").value });
+  say("manual-message", answer.ok ? `showing rig ${rigLabel(answer.data.shown)}` : errorText(answer), answer.ok);
+  if (!answer.ok && shownRig) { $("rig").value = shownRig.name; }
+});
+const forRig = (body) => (shownRig ? { ...body, rig: shownRig.name } : body);
+
+// ---- STOP: the button and the Escape key, both straight to /api/stop, for the rig shown -----------------
 async function stop() {
-  const answer = await api("POST", "/api/stop");
-  say("manual-message", answer.ok ? `STOP: ${answer.data.message || "stopped"}` : errorText(answer), answer.ok);
+  const answer = await api("POST", "/api/stop", forRig({}));
+  say("manual-message", answer.ok ? `STOP: ${answer.data.message || "stopped"} (rig ${rigLabel(answer.data.rig)})`
+    : errorText(answer), answer.ok);
 }
 // The moment of the click or key press (epoch ms), for the STOP latency benchmark.
 const stamp = (e) => { consoleStats.lastStop = performance.timeOrigin + e.timeStamp; };
@@ -62,8 +87,9 @@ document.addEventListener("keydown", (e) => { if (e.key === "Escape") { stamp(e)
 // ---- manual controls ------------------------------------------------------------------------------
 function number(id) { return Number($(id).value); }
 async function manual(path, body) {
-  const answer = await api("POST", path, body);
-  say("manual-message", answer.ok ? `sent: ${answer.data.what}` : errorText(answer), answer.ok);
+  const answer = await api("POST", path, forRig(body));
+  say("manual-message", answer.ok ? `sent: ${answer.data.what} (rig ${rigLabel(answer.data.rig)})` : errorText(answer),
+    answer.ok);
 }
 $("home").addEventListener("click", () => manual("/api/table/home", {}));
 $("move-form").addEventListener("submit", (e) => {
@@ -94,19 +120,19 @@ async function loadProcedures() {
   }
 }
 $("validate").addEventListener("click", async () => {
-  const answer = await api("POST", "/api/procedures/validate", { procedure: $("procedure").value });
+  const answer = await api("POST", "/api/procedures/validate", forRig({ procedure: $("procedure").value }));
   if (!answer.ok) { say("validation", errorText(answer), false); return; }
   const v = answer.data;
   say("validation", v.valid ? `valid: ${v.name}, ${v.steps} steps, planned ${clock(v.planned_s)} (${v.planned_s} s)`
     : `invalid:\n${v.errors.join("\n")}`, v.valid);
 });
 $("start-run").addEventListener("click", async () => {
-  const answer = await api("POST", "/api/runs", { procedure: $("procedure").value });
+  const answer = await api("POST", "/api/runs", forRig({ procedure: $("procedure").value }));
   say("validation", answer.ok ? `started: ${answer.data.steps} steps, planned ${clock(answer.data.planned_s)}`
     : errorText(answer), answer.ok);
 });
 $("cancel-run").addEventListener("click", async () => {
-  const answer = await api("DELETE", "/api/runs/current");
+  const answer = await api("DELETE", "/api/runs/current", forRig({}));
   say("validation", answer.ok ? "table stopped, run canceling" : errorText(answer), answer.ok);
 });
 async function loadHistory() {
@@ -220,8 +246,13 @@ function show(message) {
   const s = message.data.state;
   consoleStats.updates++;
   consoleStats.lastUpdate = s;
-  const key = JSON.stringify(s.fields);
-  if (key !== fieldsKey) { fieldsKey = key; makePlots(s.fields); }
+  // Another rig: its own plots from its first sample (its times start again), its name on STOP.
+  const key = JSON.stringify([s.fields, s.rig]);
+  if (key !== fieldsKey) { fieldsKey = key; makePlots(s.fields); lastRunStatus = null; }
+  shownRig = s.rig;
+  $("stop").textContent = `STOP ${rigLabel(s.rig.name)}`;
+  $("stop").title = `Stop every axis of rig ${rigLabel(s.rig.name)} at once (Escape)`;
+  showRigs(message.data.rigs || []);
   addSamples(message.data.samples);
   showTable(s.table);
   const link = s.link;
