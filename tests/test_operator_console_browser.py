@@ -469,3 +469,34 @@ def test_cancel_from_the_page_stops_the_table_first_then_ends_the_run(pages, rig
     run_name = rig.state()["run"]["run_directory"]
     status, history = request(rig.url + "api/runs")
     assert next(r for r in history["runs"] if r["name"] == run_name)["status"] in ("failed", "incomplete")
+
+
+def test_the_page_lists_the_rigs_it_sees_shows_each_and_stops_the_one_shown(pages, rig, tmp_path):
+    """A second simulated rig (/rig_b) beside the module's (the root namespace): the page lists both, shows
+    each one's own table, and its STOP stops the rig shown only (no AB on the module's rig's wire)."""
+    from rostest_support import Command
+    other = Command("up", "--sim", "--rig", "rig_b", cwd=tmp_path)
+    try:
+        page = pages()
+        options = "document.querySelectorAll('#rig option')"
+        wait_for(lambda: page.page.evaluate(f"Array.from({options}, o => o.value).sort().join(',')") == ",rig_b",
+                 120, interval=0.2, message=f"both rigs in the selector; autocal up: {other.text[-500:]}")
+        assert page.text("#stop") == "STOP (root)" and page.text("#homed") == "yes"
+
+        page.page.select_option("#rig", "rig_b")
+        page.wait_text("#manual-message", r"showing rig rig_b")
+        page.wait_text("#stop", r"^STOP rig_b$")
+        page.wait_text("#homed", r"^no$")            # rig_b's own table: never homed
+        wait_for(lambda: page.text("#frame-rate") not in ("-", "0"), 30, message="rig_b's frames on the page")
+        t0 = time.monotonic()
+        page.page.get_by_role("button", name="STOP").click()
+        page.wait_text("#manual-message", r"STOP: AB sent.*\(rig rig_b\)")
+        assert rig.ab_since(t0) is None, "the STOP of rig_b reached the module's rig"
+        screenshot(page, "console-rig-b.png", rig)
+
+        page.page.select_option("#rig", "")
+        page.wait_text("#stop", r"^STOP \(root\)$")
+        page.wait_text("#homed", r"^yes$")
+        assert page.foreign == [] and page.errors == []
+    finally:
+        other.kill()
