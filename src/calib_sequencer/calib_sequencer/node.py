@@ -7,7 +7,7 @@ import threading
 import rclpy
 import yaml
 from calib_interfaces.action import RunProcedure
-from calib_interfaces.msg import StepEvent
+from calib_interfaces.msg import RawFrame, StepEvent
 from calib_interfaces.srv import Solve
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
@@ -15,6 +15,7 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 
 from autocal_core.layout import LayoutError, default_layout_file, load_layout
 from calib_sequencer import parameters
@@ -57,7 +58,7 @@ class Sequencer(Node):
         self._solve = self.create_client(Solve, "calibration/solve", callback_group=self.callbacks)
         self.recording = Recording(self, self.io, self.runner.condition)
         self.recording.subscribe(self.resolve_topic_name("imu/raw_frame"), "calib_interfaces/msg/RawFrame",
-                                 self._on_frame)
+                                 self._on_frame, raw_handler=True)
         self.recording.subscribe(self.resolve_topic_name("table/state"), "calib_interfaces/msg/TableState",
                                  self._on_table)
         self._server = ActionServer(
@@ -98,7 +99,13 @@ class Sequencer(Node):
             self.get_logger().error(f"layout: {error}")
             return None
 
-    def _on_frame(self, frame):
+    def _on_frame(self, data):
+        # Called under the runner's lock (no run opens or closes meanwhile). Between runs only the stream's
+        # presence counts: no message object for each of the frames (1,000 a second and more).
+        if self.runner.run is None:
+            self.runner.on_frame(None, None, None)
+            return
+        frame = deserialize_message(data, RawFrame)
         values = self._field_order(frame.field_names, frame.values) if self._field_order is not None else None
         self.runner.on_frame(frame.sample_counter, values, _stamp_ns(frame.header))
 

@@ -1,4 +1,10 @@
-"""The sequencer's recording subscriptions: every recorded topic, raw, into the bag of the run in progress."""
+"""The sequencer's recording subscriptions: every recorded topic, raw, into the bag of the run in progress.
+
+The topics the node reads (raw frames, table state) are subscribed for good; the others (the IMU
+streams, temperatures, joints, diagnostics: thousands of messages a second at 1 kHz) only while a
+run is open: an idle sequencer taking every one of them cost half a core per rig at 1,000 frames/s
+(the executor's work per message), and the bridge sent each of them once more.
+"""
 
 import importlib
 
@@ -28,14 +34,16 @@ class Recording:
     def __init__(self, node, io, lock):
         self.node, self.io, self.lock = node, io, lock
         self.files = None            # the RunDirectory of the run in progress
-        self.topics = {}             # absolute topic -> (type name, offered QoS)
+        self.topics = {}             # absolute topic -> (type name, offered QoS) of every subscribed topic
+        self._extra = {}             # topic -> its subscription, of the topics subscribed only during a run
         base = node.get_namespace().rstrip("/")
         self.prefixes = tuple(f"{base}/{p}" for p in RECORD_PREFIXES)
         self.names = {f"{base}/{t}" for t in RECORD_TOPICS}
 
-    def subscribe(self, topic, type_name, handler=None, reliable=True):
+    def subscribe(self, topic, type_name, handler=None, reliable=True, raw_handler=False):
+        """A recorded topic; its messages go to `handler` too (deserialised, or as bytes with raw_handler)."""
         if topic in self.topics:
-            return
+            return None
         cls = _message_class(type_name)
         # Deep enough queues for a busy machine: late frames are fine (windows open by sample time), lost are not.
         qos = QoSProfile(depth=200, history=HistoryPolicy.KEEP_LAST,
@@ -48,15 +56,16 @@ class Recording:
                 if files is not None and files.recorder.has_topic(topic):
                     files.recorder.write(topic, data, stamp)
                 if handler is not None:
-                    handler(deserialize_message(data, cls))
+                    handler(data if raw_handler else deserialize_message(data, cls))
 
         offered = self._offered_qos(topic)
-        self.io.create_subscription(cls, topic, callback, qos, raw=True)
+        subscription = self.io.create_subscription(cls, topic, callback, qos, raw=True)
         with self.lock:  # as the node opens a run: the topic is in its snapshot or added to its bag here
             self.topics[topic] = (type_name, offered)
             files = self.files
             if files is not None:
                 files.recorder.add_topic(topic, type_name, offered_qos=offered)
+        return subscription
 
     def _offered_qos(self, topic):
         profiles = []
@@ -69,7 +78,18 @@ class Recording:
         return profiles or [qos_profile()]
 
     def discover(self):
-        """Subscribes to every topic the run records as it appears (IMU streams, temperatures, joints...)."""
+        """During a run: subscribes to every topic it records as it appears (IMU streams, temperatures,
+        joints...); between runs: drops those subscriptions again. On the io node's timer (its thread)."""
+        with self.lock:
+            recording = self.files is not None
+            if not recording:   # under the lock: a run opening now finds these topics gone from its snapshot
+                dropped, self._extra = self._extra, {}
+                for topic in dropped:
+                    del self.topics[topic]
+        if not recording:
+            for subscription in dropped.values():
+                self.io.destroy_subscription(subscription)
+            return
         for topic, types in self.node.get_topic_names_and_types():
             if topic in self.topics or not types:
                 continue
@@ -77,7 +97,7 @@ class Recording:
                 infos = self.node.get_publishers_info_by_topic(topic)
                 reliable = all(i.qos_profile.reliability != ReliabilityPolicy.BEST_EFFORT for i in infos)
                 try:
-                    self.subscribe(topic, types[0], reliable=reliable)
+                    self._extra[topic] = self.subscribe(topic, types[0], reliable=reliable)
                 except (ImportError, AttributeError, ValueError) as error:
                     self.node.get_logger().warning(f"cannot record {topic} ({types[0]}): {error}")
 
