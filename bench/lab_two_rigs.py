@@ -19,12 +19,15 @@ import time
 import yaml
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
+# Not bench/ itself: its operator_console.py (the console's benchmark) would hide the package of that name.
+sys.path = [p for p in sys.path if pathlib.Path(p or ".").resolve() != ROOT / "bench"]
 sys.path.insert(0, str(ROOT / "tests"))
 
 import rclpy  # noqa: E402
 from calib_interfaces.msg import RawFrame  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from operator_console.frames import FrameReader  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 
 from rostest_support import executable, ros_environment, wait_for  # noqa: E402
@@ -41,9 +44,12 @@ class Tally:
         self.diagnostics = {rig: None for rig in RIGS}
         self.lock = threading.Lock()
         qos = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
+        # Raw: the counter read from the frame's bytes in place (the console's reader), so this process,
+        # on the same 2 cores, costs the rigs as little CPU as it can.
+        self.readers = {rig: FrameReader() for rig in RIGS}
         for rig in RIGS:
             self.node.create_subscription(RawFrame, f"/{rig}/imu/raw_frame",
-                                          lambda msg, r=rig: self._frame(r, msg), qos)
+                                          lambda data, r=rig: self._frame(r, data), qos, raw=True)
             self.node.create_subscription(DiagnosticArray, f"/{rig}/diagnostics",
                                           lambda msg, r=rig: self._diag(r, msg), 10)
         self.executor = SingleThreadedExecutor(context=context)
@@ -51,9 +57,10 @@ class Tally:
         self.thread = threading.Thread(target=self.executor.spin, daemon=True)
         self.thread.start()
 
-    def _frame(self, rig, msg):
+    def _frame(self, rig, data):
+        counter = self.readers[rig].read(data)[2]
         with self.lock:
-            self.counters[rig].append(msg.sample_counter)
+            self.counters[rig].append(counter)
 
     def _diag(self, rig, msg):
         for status in msg.status:

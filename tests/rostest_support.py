@@ -166,6 +166,16 @@ class Command:
             os.killpg(self.process.pid, signal.SIGKILL)
             self.process.wait(10)
 
+    def interrupt(self, timeout=30):
+        """Ctrl-C, as an operator ends `autocal up` or `console` (it stops its graph); killed if it does not end."""
+        if self.process.poll() is None:
+            self.process.send_signal(signal.SIGINT)
+            try:
+                self.process.wait(timeout)
+            except subprocess.TimeoutExpired:
+                pass
+        self.kill()
+
 
 def run_directory(text):
     lines = [line for line in text.splitlines() if line.startswith("run directory: ")]

@@ -162,4 +162,4 @@ def test_the_console_lists_the_rigs_it_sees_and_shows_each_without_crosstalk(tmp
         wait_for(lambda: state("rig_a", lambda s: not s["table"]["moving"]), 30, message="rig_a stopped")
     finally:
         for cmd in (console, *rigs.values()):
-            cmd.kill()
+            cmd.interrupt()

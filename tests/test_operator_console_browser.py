@@ -499,4 +499,4 @@ def test_the_page_lists_the_rigs_it_sees_shows_each_and_stops_the_one_shown(page
         page.wait_text("#homed", r"^yes$")
         assert page.foreign == [] and page.errors == []
     finally:
-        other.kill()
+        other.interrupt()
