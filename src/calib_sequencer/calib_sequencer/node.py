@@ -58,7 +58,7 @@ class Sequencer(Node):
         self._solve = self.create_client(Solve, "calibration/solve", callback_group=self.callbacks)
         self.recording = Recording(self, self.io, self.runner.condition)
         self.recording.subscribe(self.resolve_topic_name("imu/raw_frame"), "calib_interfaces/msg/RawFrame",
-                                 self._on_frame, raw_handler=True)
+                                 self._on_frame, raw_handler=True, during_runs=True)
         self.recording.subscribe(self.resolve_topic_name("table/state"), "calib_interfaces/msg/TableState",
                                  self._on_table)
         self._server = ActionServer(
@@ -100,8 +100,8 @@ class Sequencer(Node):
             return None
 
     def _on_frame(self, data):
-        # Called under the runner's lock (no run opens or closes meanwhile). Between runs only the stream's
-        # presence counts: no message object for each of the frames (1,000 a second and more).
+        # Called under the runner's lock (no run opens or closes meanwhile). A frame after a run's end (until
+        # the subscription is dropped) only tells the stream is there: no message object for it.
         if self.runner.run is None:
             self.runner.on_frame(None, None, None)
             return
@@ -218,7 +218,11 @@ class Sequencer(Node):
                                       run.procedure, run.plan, self._rig_parameters, self.layout, topics)
             self.runner.report = Report(self, goal_handle, run, files)
             self.recording.files = files
+            # The raw frames' subscription is made for the run: a frame of a run before this one proves nothing.
+            self.runner.last_frame_time = None
             self.runner.begin(run)
+        if self.io.executor is not None:   # the run's subscriptions now, not at the discovery timer's next tick
+            self.io.executor.create_task(self.recording.discover)
         return files
 
     def _close_run(self, run, files):

@@ -1,9 +1,9 @@
 """The sequencer's recording subscriptions: every recorded topic, raw, into the bag of the run in progress.
 
-The topics the node reads (raw frames, table state) are subscribed for good; the others (the IMU
+The table state is subscribed for good; the raw frames and the other recorded topics (the IMU
 streams, temperatures, joints, diagnostics: thousands of messages a second at 1 kHz) only while a
 run is open: an idle sequencer taking every one of them cost half a core per rig at 1,000 frames/s
-(the executor's work per message), and the bridge sent each of them once more.
+(rclpy's executor's work per message), and the bridge sent each of them once more.
 """
 
 import importlib
@@ -36,12 +36,18 @@ class Recording:
         self.files = None            # the RunDirectory of the run in progress
         self.topics = {}             # absolute topic -> (type name, offered QoS) of every subscribed topic
         self._extra = {}             # topic -> its subscription, of the topics subscribed only during a run
+        self._during_runs = {}       # topic -> subscribe()'s arguments, of the node's own run-only topics
         base = node.get_namespace().rstrip("/")
         self.prefixes = tuple(f"{base}/{p}" for p in RECORD_PREFIXES)
         self.names = {f"{base}/{t}" for t in RECORD_TOPICS}
 
-    def subscribe(self, topic, type_name, handler=None, reliable=True, raw_handler=False):
-        """A recorded topic; its messages go to `handler` too (deserialised, or as bytes with raw_handler)."""
+    def subscribe(self, topic, type_name, handler=None, reliable=True, raw_handler=False, during_runs=False):
+        """A recorded topic; its messages go to `handler` too (deserialised, or as bytes with raw_handler).
+
+        during_runs: subscribed by discover() once a run opens, dropped again after it."""
+        if during_runs:
+            self._during_runs[topic] = (type_name, handler, reliable, raw_handler)
+            return None
         if topic in self.topics:
             return None
         cls = _message_class(type_name)
@@ -90,6 +96,9 @@ class Recording:
             for subscription in dropped.values():
                 self.io.destroy_subscription(subscription)
             return
+        for topic, (type_name, handler, reliable, raw_handler) in self._during_runs.items():
+            if topic not in self.topics:
+                self._extra[topic] = self.subscribe(topic, type_name, handler, reliable, raw_handler)
         for topic, types in self.node.get_topic_names_and_types():
             if topic in self.topics or not types:
                 continue
