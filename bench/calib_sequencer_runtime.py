@@ -8,7 +8,6 @@ Run: source tools/env.sh && python bench/calib_sequencer_runtime.py [procedure] 
 import argparse
 import os
 import pathlib
-import random
 import shutil
 import sys
 import tempfile
@@ -17,6 +16,8 @@ import time
 import yaml
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+from rostest_support import free_domain  # noqa: E402
 
 
 def main():
@@ -56,7 +57,7 @@ def main():
                                                                            "stop_latency") if f"{k}_s" in sequencer})
     planned = plan_module.validate(procedure_module.load(procedure_path, limits), limits, timing)
 
-    env = dds_environment(domain_id=random.randint(201, 232))
+    env = dds_environment(domain_id=free_domain())
     os.environ.update({k: v for k, v in env.items() if k.startswith(("RMW_", "FASTRTPS_", "FASTDDS_", "ROS_"))})
     graph = Graph(params_file, work / "logs", env)
     context = Context()

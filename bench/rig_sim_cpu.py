@@ -8,7 +8,6 @@ Usage: source tools/env.sh; python bench/rig_sim_cpu.py [--seconds 20]
 import argparse
 import os
 import pathlib
-import random
 import struct
 import sys
 import tempfile
@@ -19,7 +18,7 @@ import serial
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
-from rostest_support import NodeProcess, ros_environment, wait_for  # noqa: E402
+from rostest_support import NodeProcess, free_domain, ros_environment, wait_for  # noqa: E402
 
 CASES = (("500 Hz internal / 50 Hz frames", 500.0, 10), ("2 kHz internal / 1 kHz frames", 2000.0, 2))
 HEADER = b"\xff" * 8 + b"SCC4"
@@ -70,7 +69,7 @@ def run_case(label, rate, decimation, seconds, work):
         "rig_sim:\n  ros__parameters:\n"
         f"    table_link: {table}\n    imu_link: {imu}\n    truth_file: {work / 'truth.yaml'}\n"
         f"    internal_rate_hz: {rate}\n    decimation: {decimation}\n    seed: 1\n")
-    env = ros_environment(domain_id=random.randint(201, 232))
+    env = ros_environment(domain_id=free_domain())
     node = NodeProcess("rig_sim", ["--ros-args", "--params-file", params], env=env, log_dir=work)
     reader = None
     try:
