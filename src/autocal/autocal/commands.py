@@ -5,6 +5,7 @@ import pathlib
 import shutil
 import sys
 import tempfile
+import threading
 import time
 
 from autocal import rig
@@ -14,6 +15,7 @@ from autocal.progress import Progress
 SENSOR_TIMEOUT = 15.0      # s for the first frame of the sensor unit
 TABLE_TIMEOUT = 15.0       # s for the table node to report a connected controller
 SERVER_TIMEOUT = 60.0      # s for the graph's action servers to appear
+PORT_NODES = ("imu_bridge", "rotary_table")   # the drivers: they open the rig's serial ports
 
 
 class UserError(RuntimeError):
@@ -76,8 +78,8 @@ def _layout_path(args, params):
 def _check_error_model(params, layout):
     """The simulator's error model, checked against the layout before its node starts (as the node loads it)."""
     from autocal_core.layout import load_layout
-    from rig_sim.error_model import ErrorModelError, load_error_model
-    from rig_sim.rig import default_error_model_file
+    # Not rig_sim.rig: it imports the whole simulator (scipy.signal), seconds before the graph may start.
+    from rig_sim.error_model import ErrorModelError, default_error_model_file, load_error_model
     configured = params.get("rig_sim", {}).get("error_model_file") or ""
     try:
         path = pathlib.Path(configured) if configured else default_error_model_file(layout)
@@ -169,29 +171,34 @@ class _Rig:
     def start(self, nodes=("imu_bridge", "rotary_table", "calib_solver", "calib_sequencer")):
         if self.attached:
             return
+        overrides = {
+            "imu_bridge": {"port": self.imu_port, "layout_file": str(self.layout)},
+            "rotary_table": {"port": self.table_port},
+            "calib_sequencer": {"layout_file": str(self.layout)},
+            "calib_solver": {},
+        }
         try:
             if self.sim:
-                overrides = {"table_link": self.table_port, "imu_link": self.imu_port,
-                             "truth_file": str(self.truth_file), "layout_file": str(self.layout)}
+                sim = {"table_link": self.table_port, "imu_link": self.imu_port,
+                       "truth_file": str(self.truth_file), "layout_file": str(self.layout)}
                 if self.seed is not None:
-                    overrides["seed"] = self.seed
+                    sim["seed"] = self.seed
                 if self.run_index:
-                    overrides["run_index"] = self.run_index
-                self.graph.start("rig_sim", overrides)
+                    sim["run_index"] = self.run_index
+                self.graph.start("rig_sim", sim)
+                # The nodes that open no port start beside the simulator: their start-up (seconds of
+                # imports on a busy machine) overlaps its own instead of following it.
+                for name in [n for n in nodes if n not in PORT_NODES]:
+                    self.graph.start(name, overrides[name])
                 deadline = time.monotonic() + 30.0
                 while not (os.path.exists(self.table_port) and os.path.exists(self.imu_port)):
                     self.alive()
                     if time.monotonic() > deadline:
                         raise UserError("the simulated rig did not create its serial ports within 30 s")
                     time.sleep(0.05)
-            overrides = {
-                "imu_bridge": {"port": self.imu_port, "layout_file": str(self.layout)},
-                "rotary_table": {"port": self.table_port},
-                "calib_sequencer": {"layout_file": str(self.layout)},
-                "calib_solver": {},
-            }
             for name in nodes:
-                self.graph.start(name, overrides[name])
+                if name not in self.graph.processes:
+                    self.graph.start(name, overrides[name])
         except GraphError as exc:
             raise UserError(str(exc)) from None
 
@@ -234,13 +241,30 @@ def calibrate(args):
     # The store opens before the run, so a wrong --store fails in a second, not after the run; the
     # simulated unit ages by its calibrations there (error model run_drift).
     args.run_index = store_commands.runs_before(args, unit)
-    result, code = run_procedure(args, procedure, plan, params_file, params, layout, out, unit,
-                                 lambda result, rig_: _report_run(result, rig_, plan, params, params_file))
-    return _finish_run(args, result, layout, code)
+    certificate = []
+    prediction = _Prediction(plan, layout, params, params_file)
+
+    def report(result, rig_):
+        if result.success and result.run_directory and pathlib.Path(result.run_directory).is_dir():
+            # run.yaml first, then the certificate prints (Chromium) while the report is shown and the run stored.
+            from autocal import verify
+            store_commands.record_run_file(args, result.run_directory, layout)
+            certificate.append(verify.CertificateWriter(args, result.run_directory))
+        return _report_run(result, rig_, plan, params, params_file, prediction)
+    try:
+        result, code = run_procedure(args, procedure, plan, params_file, params, layout, out, unit, report,
+                                     running=prediction.start)
+        return _finish_run(args, result, layout, code, certificate[0] if certificate else None)
+    finally:
+        for writer in certificate:   # an error on the way: the certificate still ends before the command
+            writer.finish()
 
 
-def run_procedure(args, procedure, plan, params_file, params, layout, out, unit, report):
-    """Runs a procedure on the rig (simulated or real) through the node graph; returns (result, report's code)."""
+def run_procedure(args, procedure, plan, params_file, params, layout, out, unit, report, running=None):
+    """Runs a procedure on the rig (simulated or real) through the node graph; returns (result, report's code).
+
+    running(): called once the goal runs (work for the report may start then, off the start-up's path).
+    """
     work = pathlib.Path(tempfile.mkdtemp(prefix="autocal-"))
     rig_ = _Rig(args, params_file, params, layout, work)
     print(f"autocal: {plan.procedure.name}: {len(plan.steps)} steps, planned {plan.total_time:.0f} s on the "
@@ -263,12 +287,16 @@ def run_procedure(args, procedure, plan, params_file, params, layout, out, unit,
             goal.procedure_file = str(procedure.resolve())
         try:
             handle = client.send_goal("run_procedure", goal, progress.update, SERVER_TIMEOUT, rig_.alive)
+            if running is not None:
+                running()
             result = client.result(handle, plan.total_time * 3 + 300.0, rig_.alive)
         except ClientError as exc:
             raise UserError(str(exc)) from None
         finally:
             progress.finish()
         handle = None
+        # The run is over and the table stands: the nodes shut down while the report is made (stop() waits).
+        rig_.graph.interrupt()
         code = report(result, rig_)
     except KeyboardInterrupt:
         if client is not None:
@@ -282,16 +310,21 @@ def run_procedure(args, procedure, plan, params_file, params, layout, out, unit,
     return result, code
 
 
-def _finish_run(args, result, layout, code):
-    """A finished run goes into the calibration store, and its certificate into the run directory."""
+def _finish_run(args, result, layout, code, certificate=None):
+    """A finished run goes into the calibration store, and its certificate into the run directory (written
+    meanwhile by `certificate`, a verify.CertificateWriter, when the report started one)."""
     from autocal import store_commands
     if not (result.run_directory and pathlib.Path(result.run_directory).is_dir()):
         return code
-    stored = store_commands.record_run(args, result.run_directory, layout,
-                                       message="" if result.success else result.message)
+    if certificate is not None:     # run.yaml is written
+        stored = store_commands.store_record(args, result.run_directory)
+    else:
+        stored = store_commands.record_run(args, result.run_directory, layout,
+                                           message="" if result.success else result.message)
     if code == 0:
         from autocal import verify
-        verify.write_certificate(args, result.run_directory)
+        if certificate is None:
+            verify.write_certificate(args, result.run_directory)
     return code or stored
 
 
@@ -326,7 +359,7 @@ def _keep_with_run(result, rig_, work):
     shutil.rmtree(work, ignore_errors=True)
 
 
-def _report_run(result, rig_, plan=None, params=None, params_file=None):
+def _report_run(result, rig_, plan=None, params=None, params_file=None, prediction=None):
     from autocal_core import calibration as calibration_file
     if result.run_directory:
         print(f"run directory: {result.run_directory}")
@@ -341,15 +374,51 @@ def _report_run(result, rig_, plan=None, params=None, params_file=None):
     if rig_.sim and rig_.truth_file.exists():
         print(_truth_table(cal, rig_.truth_file))
     if plan is not None:
-        _report_prediction(result, rig_, plan, params, params_file, cal)
+        _report_prediction(result, rig_, prediction or _Prediction(plan, rig_.layout, params, params_file), cal)
     print(f"calibration: {result.calibration_file}")
     return 0
 
 
-def _report_prediction(result, rig_, plan, params, params_file, cal):
+class _Prediction:
+    """The procedure's predicted 1-sigma (autocal.planning.predict), computed in a thread while the run goes:
+    seconds of numerics on a busy machine that would otherwise follow the run."""
+
+    def __init__(self, plan, layout, params, params_file):
+        self._inputs = (plan, layout, params, None, params_file)
+        self._thread = None
+        self._outcome = None
+
+    def start(self):
+        if self._thread is None:
+            # A daemon: a Ctrl-C during the run does not wait for it.
+            self._thread = threading.Thread(target=self._compute, name="prediction", daemon=True)
+            self._thread.start()
+
+    def _compute(self):
+        from autocal import planning
+        try:
+            self._outcome = planning.predict(*self._inputs)
+        except Exception as exc:  # noqa: BLE001 - handed to table(), in the command's own thread
+            self._outcome = exc
+
+    def table(self, calibration):
+        """Predicted beside achieved (calib_sequencer.design.table); UserError when it cannot be predicted."""
+        from autocal import planning
+        from calib_sequencer import design
+        self.start()
+        self._thread.join()
+        if isinstance(self._outcome, planning.PlanningError):
+            raise UserError(str(self._outcome))
+        if isinstance(self._outcome, BaseException):
+            raise self._outcome
+        predicted, _, layout = self._outcome
+        return design.table(predicted, calibration.triads, layout)
+
+
+def _report_prediction(result, rig_, prediction, cal):
     """Predicted beside achieved 1-sigma, printed and kept in the run directory (prediction.txt)."""
     try:
-        text = _planning("comparison_text", plan, rig_.layout, params, cal, params_file)
+        text = prediction.table(cal)
     except UserError as exc:   # the calibration stands; only the comparison is missing
         print(f"autocal: no prediction: {exc}", file=sys.stderr)
         return

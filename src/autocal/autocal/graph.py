@@ -112,6 +112,7 @@ class Graph:
         if namespace != "/":
             self.params_file = namespaced_params_file(self.params_file, namespace, self.log_dir.parent)
         self.processes = {}
+        self._interrupted = set()
 
     def start(self, package, overrides=None):
         command = [str(node_executable(package)), "--ros-args", "--params-file", str(self.params_file)]
@@ -139,12 +140,19 @@ class Graph:
             return ""
         return "\n".join(path.read_text(errors="replace").splitlines()[-lines:])
 
-    def stop(self, timeout=10.0):
-        """SIGINT to every node (their own shutdown stops the table), newest first; SIGKILL stragglers."""
+    def interrupt(self):
+        """SIGINT to every node (their own shutdown stops the table), newest first, without waiting for them:
+        they shut down while the command goes on; stop() then waits. Once only: a second SIGINT would
+        interrupt a node's own shutdown."""
         for name in reversed(list(self.processes)):
             proc, _ = self.processes[name]
-            if proc.poll() is None:
+            if proc.poll() is None and name not in self._interrupted:
                 proc.send_signal(signal.SIGINT)
+                self._interrupted.add(name)
+
+    def stop(self, timeout=10.0):
+        """SIGINT to every node not interrupted yet, then waits for every one; SIGKILL stragglers."""
+        self.interrupt()
         deadline = time.monotonic() + timeout
         for name in reversed(list(self.processes)):
             proc, log = self.processes[name]
@@ -155,3 +163,4 @@ class Graph:
                 proc.wait(5)
             log.close()
         self.processes.clear()
+        self._interrupted.clear()

@@ -2,6 +2,7 @@
 
 import pathlib
 import sys
+import threading
 
 from autocal import rig, store_commands
 
@@ -178,6 +179,13 @@ def _certificates(args, params, params_file, cal_run, outcome, run_dir):
 
 def write_certificate(args, run_dir):
     """The certificate of a calibration just stored (not verified yet) into its run directory."""
+    html_file, lines = _certificate(args, run_dir)
+    _say(lines)
+    return html_file
+
+
+def _certificate(args, run_dir):
+    """(certificate.html or None, [(line, to stderr)]): the certificate written, what to tell the user."""
     from autocal.commands import _params
     from autocal_store import certificate, export, runs
     from autocal_store.store import StoreError
@@ -187,10 +195,37 @@ def write_certificate(args, run_dir):
         record = runs.calibration_record(run_dir)
         cal = export.calibration_of(record)
     except StoreError as exc:
-        print(f"autocal: no certificate: {exc}", file=sys.stderr)
-        return None
+        return None, [(f"autocal: no certificate: {exc}", True)]
     html_file, pdf_file, problem = certificate.write(run_dir, record, cal, errors, None)
-    print(f"certificate: {pdf_file or html_file}")
-    if problem:
-        print(f"autocal: {problem}", file=sys.stderr)
-    return html_file
+    return html_file, [(f"certificate: {pdf_file or html_file}", False)] + ([(f"autocal: {problem}", True)]
+                                                                            if problem else [])
+
+
+def _say(lines):
+    for line, error in lines:
+        print(line, file=sys.stderr if error else sys.stdout)
+
+
+class CertificateWriter:
+    """write_certificate in a thread of its own: Chromium prints the PDF (a second or more) while the command
+    prints its report, ends the graph and stores the run. finish() waits for it and tells the user, so the
+    certificate exists when the command exits."""
+
+    def __init__(self, args, run_dir):
+        self._outcome = None
+        self._thread = threading.Thread(target=self._write, args=(args, run_dir), name="certificate")
+        self._thread.start()
+
+    def _write(self, args, run_dir):
+        try:
+            self._outcome = _certificate(args, run_dir)
+        except Exception as exc:  # noqa: BLE001 - handed to finish(), raised in the command's own thread
+            self._outcome = exc
+
+    def finish(self):
+        self._thread.join()
+        if isinstance(self._outcome, BaseException):
+            raise self._outcome
+        html_file, lines = self._outcome
+        _say(lines)
+        return html_file

@@ -17,8 +17,6 @@ from typing import Optional
 
 import sqlalchemy as sa
 from sqlalchemy import event
-from sqlalchemy.dialects.postgresql import insert as pg_insert
-from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 
 from . import schema
 
@@ -251,7 +249,11 @@ class Store:
         return record_id, True
 
     def _unit_id(self, conn, name):
-        insert = pg_insert if self.backend == "postgresql" else sqlite_insert
+        # The dialects' insert here, not at import: the postgresql dialect alone takes a second to import.
+        if self.backend == "postgresql":
+            from sqlalchemy.dialects.postgresql import insert
+        else:
+            from sqlalchemy.dialects.sqlite import insert
         conn.execute(insert(schema.units).values(name=name, created=now())
                      .on_conflict_do_nothing(index_elements=["name"]))
         return conn.execute(sa.select(schema.units.c.id).where(schema.units.c.name == name)).scalar_one()

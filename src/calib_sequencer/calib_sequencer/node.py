@@ -24,6 +24,7 @@ from calib_sequencer import run as run_module
 from calib_sequencer import window as window_module
 from calib_sequencer.recorder import RunDirectory, qos_profile
 from calib_sequencer.recording import Recording
+from calib_sequencer.run_solve import RunSolve
 from calib_sequencer.report import STEP_EVENTS, Report
 from calib_sequencer.table_client import TableClient
 
@@ -158,12 +159,15 @@ class Sequencer(Node):
         self.get_logger().info(f"run {files.directory.name}: {procedure.name}, {len(procedure.steps)} steps, "
                                f"planned {plan.total_time:.1f} s")
         result.run_directory = str(files.directory)
+        solve = RunSolve(self._solve, files.directory, lambda: self._closing)
+        run.observed = lambda: self._solve_early(run, files, solve)
         try:
             self.runner.execute(run)
         except Exception as error:  # noqa: BLE001 - Abort or a fault: the node keeps running, the run aborts
             reason = str(error) if isinstance(error, run_module.Abort) else repr(error)
             self.get_logger().error(f"run {files.directory.name} aborted at step {run.step_index}: {reason}")
             self._close_run(run, files)
+            solve.discard(self._param("solve_timeout_s"))
             result.message = f"aborted at step {run.step_index}: {reason}; recorded data kept in {files.directory}"
             if self._closing:
                 return result
@@ -172,7 +176,8 @@ class Sequencer(Node):
             else:
                 goal_handle.abort()
             return result
-        self._solve_run(run, files, self._close_run(run, files), result)
+        self.get_logger().info(f"run {files.directory.name}: steps done in {run.elapsed():.1f} s")
+        self._solve_run(run, files, self._close_run(run, files), result, solve)
         if self._closing:
             return result
         if result.success:
@@ -221,29 +226,50 @@ class Sequencer(Node):
         self.runner.end(run)
         return files.close(run.observations)
 
-    def _solve_run(self, run, files, csv_path, result):
-        if csv_path is None:
-            result.success = True
-            result.message = f"run complete in {run.elapsed():.1f} s; no observations to solve"
-            return
-        if not self._solve.wait_for_service(timeout_sec=self._param("server_timeout_s")):
-            result.message = f"run recorded in {files.directory}, but calibration/solve is not available"
-            return
+    def _solve_request(self, run, files, csv_path):
+        """The run's Solve request for an output file (the staging directory's calibration.yaml)."""
         options = yaml.safe_load(self._param("solver_options_yaml") or "{}") or {}
         if run.procedure.latitude is not None and isinstance(options, dict):
             # The automatic references already hold the Earth rate: the solver must not add it again.
             options.setdefault("earth_rate", "ignore")
-        request = Solve.Request(observation_file=str(csv_path), output_file=str(files.directory / "calibration.yaml"),
-                                options_yaml=yaml.safe_dump(options) if options else "", unit_name=files.unit,
-                                run_id=files.directory.name, procedure_name=run.procedure.name,
-                                procedure_hash=run.procedure.sha256)
-        future = self._solve.call_async(request)
-        done = threading.Event()
-        future.add_done_callback(lambda _: done.set())
-        if not parameters.wait_event(done, self._param("solve_timeout_s"), lambda: self._closing):
+
+        def request_of(output_file):
+            return Solve.Request(observation_file=str(csv_path), output_file=str(output_file),
+                                 options_yaml=yaml.safe_dump(options) if options else "", unit_name=files.unit,
+                                 run_id=files.directory.name, procedure_name=run.procedure.name,
+                                 procedure_hash=run.procedure.sha256)
+        return request_of
+
+    def _solve_early(self, run, files, solve):
+        """The last observation is in: the solve starts while the remaining steps (the closing HOME) run."""
+        try:
+            csv_path = files.write_observations(run.observations)
+            sent = csv_path is not None and solve.send(self._solve_request(run, files, csv_path))
+        except OSError as error:  # the run goes on; the solve is sent at its end
+            self.get_logger().warning(f"run {files.directory.name}: early solve not sent ({error})")
+            return
+        if sent:
+            self.get_logger().info(f"run {files.directory.name}: last observation in at {run.elapsed():.1f} s, "
+                                   f"solve sent")
+
+    def _solve_run(self, run, files, csv_path, result, solve):
+        if csv_path is None:
+            result.success = True
+            result.message = f"run complete in {run.elapsed():.1f} s; no observations to solve"
+            return
+        if not solve.sent and not (self._solve.wait_for_service(timeout_sec=self._param("server_timeout_s"))
+                                   and solve.send(self._solve_request(run, files, csv_path))):
+            result.message = f"run recorded in {files.directory}, but calibration/solve is not available"
+            return
+        response = solve.wait(self._param("solve_timeout_s"))
+        if response is None:
+            solve.discard(0.0)
             result.message = f"run recorded in {files.directory}, but calibration/solve timed out"
             return
-        response = future.result()
+        if response.success:
+            solve.adopt(response)
+        else:
+            solve.discard(0.0)
         result.success = bool(response.success)
         result.calibration_file = response.calibration_file
         result.residuals = list(response.residuals)

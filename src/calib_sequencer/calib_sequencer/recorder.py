@@ -260,6 +260,10 @@ class RunDirectory:
     def close(self, observations):
         """Closes the bag and writes the observation file; returns the CSV path (None without observations)."""
         self.recorder.close()
+        return self.write_observations(observations)
+
+    def write_observations(self, observations):
+        """observations.csv (atomically, so a solve reading an earlier copy is not disturbed); None without any."""
         if not observations:
             return None
         from calib_solver import observations as obs_module

@@ -148,6 +148,8 @@ class Run:
         self.counter_restarts = 0    # the sensor counter started again during the run
         self.rejected_frames = 0     # damaged frames left out of the averages (summed over triads)
         self.window_restarted = False
+        # Called once the run's last observation is in (the node sends the solve then, the table may still move).
+        self.observed = None
 
     def elapsed(self):
         return time.monotonic() - self.started
@@ -233,8 +235,11 @@ class Runner:
         """Runs every step of a begun run; raises Abort (or a fault) after stopping the table and telling why."""
         try:
             self._wait_ready(run)
-            for planned in run.plan.steps:
+            last = max((i for i, p in enumerate(run.plan.steps) if p.kind is not None), default=None)
+            for i, planned in enumerate(run.plan.steps):
                 self._run_step(run, planned)
+                if i == last and run.observed is not None:
+                    run.observed()
         except Exception as error:
             reason = str(error) if isinstance(error, Abort) else repr(error)
             self._end_aborted(run, reason)

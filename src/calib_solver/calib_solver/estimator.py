@@ -22,7 +22,6 @@ from typing import Optional, Sequence
 
 import numpy as np
 import yaml
-from scipy import stats
 
 from autocal_core import kinematics
 from autocal_core.calibration import Calibration, TriadCalibration
@@ -448,6 +447,7 @@ def solve_triad(name, observations: Sequence[Observation], options: SolveOptions
         # say otherwise (chi2 test, p < 0.001: poses off by hand, drift) scale them (Birge).
         x_fit = np.column_stack([d.true, np.ones(n), d.extra])
         chi2_axes = np.sum(((d.raw - x_fit @ theta.reshape(3, p).T) / d.sem) ** 2, axis=0)
+        from scipy import stats  # here, not at import: seconds of the solver node's start-up on a busy machine
         for i in range(3):
             if stats.chi2.sf(chi2_axes[i], dof) < 1e-3:
                 factor = chi2_axes[i] / dof

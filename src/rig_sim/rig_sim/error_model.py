@@ -25,6 +25,42 @@ UNITS = {"accel": "g", "gyro": "deg/s"}
 AXES = ("x", "y", "z")
 _UNIT_AXES = {"+x": (0, 1.0), "-x": (0, -1.0), "+y": (1, 1.0), "-y": (1, -1.0), "+z": (2, 1.0), "-z": (2, -1.0)}
 
+HERE = pathlib.Path(__file__).resolve().parent
+
+
+def _share(package, *parts):
+    """A file of a package's share/ (installed), else of its source tree (a checkout without colcon)."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        path = pathlib.Path(get_package_share_directory(package), *parts)
+        if path.exists():
+            return path
+    except Exception:  # noqa: BLE001 - not installed or no ament index: fall back to the source tree
+        pass
+    for root in (HERE.parent, HERE.parents[1] / package, HERE.parents[2] / "src" / package):
+        path = pathlib.Path(root, *parts)
+        if path.exists():
+            return path
+    return pathlib.Path(package, *parts)
+
+
+def default_error_model_file(layout_file):
+    """error_model_<layout file stem>.yaml of rig_sim's config (scc4, six_dof are shipped).
+
+    A checksummed variant <stem>_crc carries the same sensors: it takes error_model_<stem>.yaml.
+    """
+    stem = pathlib.Path(layout_file).stem
+    path = _share("rig_sim", "config", f"error_model_{stem}.yaml")
+    if not path.exists() and stem.endswith("_crc"):
+        path = _share("rig_sim", "config", f"error_model_{stem[:-len('_crc')]}.yaml")
+    if not path.exists():
+        shipped = sorted(p.name for p in path.parent.glob("error_model_*.yaml"))
+        raise ErrorModelError(path, "error_model_file", f"no error model for layout {layout_file}; "
+                                                        f"give error_model_file (shipped: {', '.join(shipped)})")
+    return path
+
+
+
 _TOP = {"format", "layout", "firmware", "temperature", "models", "draw", "sensors", "run_drift"}
 # run_drift.<kind>: what each run adds to every sensor of the kind (the unit ages between calibrations).
 _RUN_DRIFT = {"bias", "scale"}

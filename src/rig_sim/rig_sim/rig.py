@@ -16,45 +16,11 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from autocal_core.layout import default_layout_file, load_layout
-from rig_sim.error_model import ErrorModelError, load_error_model
+# default_error_model_file lives with the error model (light to import: autocal checks it before a run).
+from rig_sim.error_model import ErrorModelError, default_error_model_file, load_error_model  # noqa: F401
 from rig_sim.esp301 import Esp301Config
 from rig_sim.esp301_server import Esp301Emulator
 from rig_sim.sensor_unit import LinkFaults, SensorUnit, SensorUnitEmulator
-
-HERE = pathlib.Path(__file__).resolve().parent
-
-
-def _share(package, *parts):
-    """A file of a package's share/ (installed), else of its source tree (a checkout without colcon)."""
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        path = pathlib.Path(get_package_share_directory(package), *parts)
-        if path.exists():
-            return path
-    except Exception:  # noqa: BLE001 - not installed or no ament index: fall back to the source tree
-        pass
-    for root in (HERE.parent, HERE.parents[1] / package, HERE.parents[2] / "src" / package):
-        path = pathlib.Path(root, *parts)
-        if path.exists():
-            return path
-    return pathlib.Path(package, *parts)
-
-
-def default_error_model_file(layout_file):
-    """error_model_<layout file stem>.yaml of rig_sim's config (scc4, six_dof are shipped).
-
-    A checksummed variant <stem>_crc carries the same sensors: it takes error_model_<stem>.yaml.
-    """
-    stem = pathlib.Path(layout_file).stem
-    path = _share("rig_sim", "config", f"error_model_{stem}.yaml")
-    if not path.exists() and stem.endswith("_crc"):
-        path = _share("rig_sim", "config", f"error_model_{stem[:-len('_crc')]}.yaml")
-    if not path.exists():
-        shipped = sorted(p.name for p in path.parent.glob("error_model_*.yaml"))
-        raise ErrorModelError(path, "error_model_file", f"no error model for layout {layout_file}; "
-                                                        f"give error_model_file (shipped: {', '.join(shipped)})")
-    return path
-
 
 @dataclass
 class RigOptions:
