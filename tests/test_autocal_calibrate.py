@@ -50,6 +50,8 @@ def test_calibrate_sim_short_procedure_leaves_a_complete_run_directory(command, 
         np.testing.assert_allclose(triad.matrix[:, :3], np.array(truth["triads"][name]["matrix"])[:, :3],
                                    atol=0.02, err_msg=name)
     assert "calibration: " in text
+    # The solve's staging directory (the solve starts at the last observation) is gone once the run succeeded.
+    assert not (run / ".solve").exists()
     # Predicted beside achieved 1-sigma (docs/planning.md), every parameter of every triad, also in the run directory.
     assert "predicted and achieved 1-sigma:" in text
     rows = [l.split() for l in (run / "prediction.txt").read_text().splitlines()[1:]]
@@ -81,3 +83,24 @@ def test_ctrl_c_stops_the_table_and_keeps_the_recording(command, tmp_path):
     assert max(e.index for e in events) >= 4
     last = states[-1]
     assert abs(last.inner_velocity) < 1e-3 and abs(last.outer_velocity) < 1e-3, last
+
+
+def test_a_run_aborted_after_its_solve_began_keeps_its_recording_but_no_calibration(command, tmp_path):
+    # The solve starts with the last observation; the steps after it (here a long WAIT) may still fail.
+    procedure = yaml.safe_load(SHORT.read_text())
+    procedure["steps"].append({"command": "WAIT", "time": 120, "note": "after the last observation"})
+    procedure["time_limit"] = 300
+    path = tmp_path / "short_then_wait.yaml"
+    path.write_text(yaml.safe_dump(procedure, sort_keys=False))
+    cmd = command("calibrate", "--sim", "--procedure", path, "--out", tmp_path / "runs")
+    wait_for(lambda: any("node logs in " in line for line in cmd.lines), 300, message="the first line", interval=0.1)
+    solver_log = pathlib.Path(scratch_directory(cmd.text)) / "logs" / "calib_solver.log"
+    wait_for(lambda: solver_log.exists() and "solved " in solver_log.read_text(errors="replace"), 300,
+             message="the early solve", interval=0.2)
+    assert any(line.startswith(f"step {len(procedure['steps'])}/") for line in cmd.lines), cmd.text
+    os.kill(cmd.process.pid, signal.SIGINT)
+    assert cmd.wait(60) == 130, cmd.text
+    run = next((tmp_path / "runs").iterdir())
+    assert (run / "observations.csv").is_file() and list((run / "bag").glob("*.mcap"))
+    for name in ("calibration.yaml", "calConsts.h", "calConsts.c", "report.html", ".solve"):
+        assert not (run / name).exists(), name

@@ -33,5 +33,5 @@ setup(
     maintainer_email="autocal@example.invalid",
     description="The autocal command line and the whole-graph runner.",
     license="MIT",
-    entry_points={"console_scripts": [f"autocal = {PACKAGE}.cli:main"]},
+    entry_points={"console_scripts": [f"autocal = {PACKAGE}.cli:entry"]},
 )

@@ -145,5 +145,21 @@ def main(argv=None):
         return 0
 
 
+def entry():
+    """The autocal executable: main(), then the exit without Python's teardown of its modules.
+
+    Everything the command wrote is closed by then (files, the store, the nodes it started and their
+    threads); the teardown of the numerical modules and of DDS alone took 0.5 to 1 s of every command
+    on a busy machine.
+    """
+    code = main()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (BrokenPipeError, ValueError):
+            pass
+    os._exit(0 if code is None else code if isinstance(code, int) else 1)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()
