@@ -2,8 +2,10 @@
 
 Prints the wall time against the procedure's physical duration (the plan's physical minimum:
 averaging windows, waits, settling and motion profiles at the configured limits), start-up
-included, and the calibration's quality on the simulated rig: each estimated parameter's
-error in reported sigma against the simulator's ground truth, and the largest residuals.
+included, where the rest goes (start-up to the first step, the steps beyond their plan, the
+end of the steps to the command's exit, from the recorded step events and the node logs) and
+the machine's load, and the calibration's quality on the simulated rig: each estimated
+parameter's error in reported sigma against the simulator's ground truth, and the largest residuals.
 
     source tools/env.sh && python bench/autocal_calibrate.py [--procedure F] [--seed N] [--keep]
 """
@@ -42,9 +44,12 @@ def main():
     out = pathlib.Path(tempfile.mkdtemp(prefix="autocal-bench-"))
     command = [str(pathlib.Path(get_package_prefix("autocal"), "lib", "autocal", "autocal")), "calibrate", "--sim",
                "--procedure", args.procedure, "--out", str(out), "--seed", str(args.seed)]
-    start = time.monotonic()
+    load_before = pathlib.Path("/proc/loadavg").read_text().split()[:3]
+    start, started = time.monotonic(), time.time()
     done = subprocess.run(command, capture_output=True, text=True, stdin=subprocess.DEVNULL)
     wall = time.monotonic() - start
+    ended = time.time()
+    load_after = pathlib.Path("/proc/loadavg").read_text().split()[:3]
     if done.returncode != 0:
         print(done.stdout[-3000:], done.stderr[-3000:])
         sys.exit(f"autocal calibrate exited {done.returncode}")
@@ -55,7 +60,9 @@ def main():
     print(f"procedure {plan.procedure.name}: physical duration {plan.physical_minimum:.1f} s, "
           f"planned {plan.total_time:.1f} s")
     print(f"wall time of autocal calibrate --sim (start-up included): {wall:.1f} s; "
-          f"ratio to the physical duration {wall / plan.physical_minimum:.3f} (target <= 1.1)")
+          f"ratio to the physical duration {wall / plan.physical_minimum:.3f} (target <= 1.02)")
+    print(f"machine load (1, 5, 15 min) before {' '.join(load_before)}, after {' '.join(load_after)}")
+    phases(run, plan, started, ended)
     worst = {}
     for name, triad in cal.triads.items():
         errors = truth_errors(triad, truth["triads"][name]["matrix"])
@@ -75,6 +82,36 @@ def main():
         print(f"run directory: {run}")
     else:
         shutil.rmtree(out, ignore_errors=True)
+
+
+def _log_time(path, text):
+    """The time (s since the epoch) of the first line of a node log containing text; None without one."""
+    for line in path.read_text(errors="replace").splitlines() if path.exists() else []:
+        if text in line and line.startswith("[") and "] [" in line:
+            return float(line.split("] [", 2)[1].split("]")[0])
+    return None
+
+
+def phases(run, plan, started, ended):
+    """Where the wall time beyond the plan goes, from the bag's step events and the node logs."""
+    from calib_sequencer import replay
+    recorded = replay.read_run(run)
+    starts = {i: t / 1e9 for t, (event, i, *_) in zip(recorded.event_times, recorded.events) if event == 0}
+    ends = {i: t / 1e9 for t, (event, i, *_) in zip(recorded.event_times, recorded.events) if event == 1}
+    first, last = min(starts.values()), max(ends.values())
+    print(f"phases: start-up to the first step {first - started:.2f} s; steps {last - first:.2f} s "
+          f"({last - first - plan.physical_minimum:+.2f} s beyond the plan); last step to the command's exit "
+          f"{ended - last:.2f} s")
+    excess = sorted(((ends[p.step.index] - starts[p.step.index] - p.duration, p.step.index, p.step.command)
+                     for p in plan.steps if p.step.index in ends), reverse=True)
+    print("steps beyond their plan: " + ", ".join(f"{i} {c} {e:+.2f} s" for e, i, c in excess[:6]))
+    logs = run / "logs"
+    marks = [("sequencer ready", _log_time(logs / "calib_sequencer.log", "ready: action")),
+             ("solve sent", _log_time(logs / "calib_sequencer.log", "solve sent")),
+             ("solved", _log_time(logs / "calib_solver.log", "solved ")),
+             ("steps done", _log_time(logs / "calib_sequencer.log", "steps done"))]
+    print("from the node logs, s after the command's start: "
+          + ", ".join(f"{name} {t - started:.2f}" for name, t in marks if t is not None))
 
 
 if __name__ == "__main__":

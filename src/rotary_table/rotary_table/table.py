@@ -626,9 +626,11 @@ class Table:
             return all((abs(st[a].velocity - r) <= tol and not st[a].done) if r else st[a].done
                        for a, r in rates.items())
 
-        self._wait(run, lambda st: time.monotonic() - since >= ramp and steady(st),
-                   ramp + self.config.timeout_margin + 3 * self.poll_period, "steady rates", since=since)
+        status = self._wait(run, lambda st: time.monotonic() - since >= ramp and steady(st),
+                            ramp + self.config.timeout_margin + 3 * self.poll_period, "steady rates", since=since)
         run.steady = True
+        # Told at once, not with the next poll's feedback: the sequencer opens its window on it.
+        run.link.feedback(status, True)
         t_steady = time.monotonic()
 
         def over(st):
