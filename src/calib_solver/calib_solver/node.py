@@ -31,6 +31,7 @@ PARAMS = (
     Param("outlier_sigma", 5.0, "flag an observation whose residual exceeds this many sigma", (1.0, 100.0)),
 )
 OPTION_OF = {"latitude_deg": "latitude", "heading_deg": "heading"}
+WARM_UP_AFTER_S = 10.0   # s after the node starts
 
 
 class SolverNode(Node):
@@ -40,6 +41,15 @@ class SolverNode(Node):
         super().__init__("calib_solver")
         declare(self, PARAMS)
         self.create_service(Solve, "calibration/solve", self.on_solve)
+        # The solve's heavy modules load once the graph has started, not with the node (start-up is the
+        # run's critical path) nor with the first solve (the end of the run waits for it).
+        self._warm_up = self.create_timer(WARM_UP_AFTER_S, self._load_solve_modules)
+
+    def _load_solve_modules(self):
+        self._warm_up.cancel()
+        import matplotlib.backends.backend_agg  # noqa: F401 - the report's plots
+        import matplotlib.figure  # noqa: F401
+        import scipy.stats  # noqa: F401 - the fit's chi2 test
 
     def default_options(self):
         return {OPTION_OF.get(p.name, p.name): self.get_parameter(p.name).value for p in PARAMS}
