@@ -112,6 +112,10 @@ def phases(run, plan, started, ended):
              ("steps done", _log_time(logs / "calib_sequencer.log", "steps done"))]
     print("from the node logs, s after the command's start: "
           + ", ".join(f"{name} {t - started:.2f}" for name, t in marks if t is not None))
+    log = logs / "calib_sequencer.log"
+    missing = [line for line in log.read_text(errors="replace").splitlines() if "not recorded" in line] \
+        if log.exists() else []
+    print(f"nodes whose parameters the run did not record: {len(missing)}" + "".join(f"\n  {m}" for m in missing))
 
 
 if __name__ == "__main__":

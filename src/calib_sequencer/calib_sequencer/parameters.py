@@ -59,14 +59,26 @@ def timing_value(node, name):
     return node.get_parameter(f"{name}_s").value
 
 
-def call(client, request, timeout, closing=lambda: False):
-    """A service call from a run's thread; None when the service is absent or silent (or the node closes)."""
+CALL_ATTEMPT_S = 1.0   # s a parameter service's answer may take before the request is sent again
+
+
+def call(client, request, timeout, closing=lambda: False, attempt=CALL_ATTEMPT_S):
+    """A service call from a run's thread; None when the service is absent or silent (or the node closes).
+
+    Asked again every `attempt` s: a server that has not matched a new client's response reader yet drops
+    its answer ("failed to send response"), seen with nodes started a moment before the run's first call.
+    """
+    deadline = time.monotonic() + timeout
     if not client.wait_for_service(timeout_sec=timeout):
         return None
-    future = client.call_async(request)
-    done = threading.Event()
-    future.add_done_callback(lambda _: done.set())
-    return future.result() if wait_event(done, timeout, closing) else None
+    while True:
+        future = client.call_async(request)
+        done = threading.Event()
+        future.add_done_callback(lambda _: done.set())
+        if wait_event(done, max(0.0, min(attempt, deadline - time.monotonic())), closing):
+            return future.result()
+        if closing() or time.monotonic() >= deadline:
+            return None
 
 
 def wait_event(event, timeout, closing=lambda: False):
