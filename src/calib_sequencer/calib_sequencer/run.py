@@ -18,6 +18,12 @@ START, END, ABORT = 0, 1, 2
 SUCCEEDED, CANCELED, ABORTED = 4, 5, 6
 # A window at rest broken by a counter restart is taken again at most this often before the step aborts.
 MAX_RETAKES = 3
+# rotary_table's result codes (docs/contracts.md) of a goal that somebody else ended: an operator's
+# table/stop (-12), a pre-empting goal (-11), the table node shutting down (-18). After one of them the run
+# ends: it must not go on to move a table that was stopped on purpose.
+STOPPED_BY_OTHERS = (-11, -12, -18)
+STOP_CONFIRM_S = 5.0         # an abort with the controller's link down waits this long to see the axes stand
+RECENT_FRAMES_S = 5.0        # frames kept for a window that opens in the past (see Runner.recent_frames)
 TABLE_COMMANDS = ("HOME", "MOVE", "STATIC", "ROTATE")
 
 
@@ -44,6 +50,7 @@ class TableState:
     last_error_code: int = 0
     last_error_text: str = ""
     outer_wrap: float = 0.0          # deg of outer travel from home, every turn counted
+    stop_count: int = 0              # table/stop calls the table node has had
 
     @property
     def standing(self):
@@ -144,6 +151,7 @@ class Run:
         self.step_index = 0
         self.step_started = self.started
         self.initial_error = 0
+        self.initial_stops = None    # the table's stop_count as the run began
         self.last_counter = None     # of the run's previous frame
         self.counter_restarts = 0    # the sensor counter started again during the run
         self.rejected_frames = 0     # damaged frames left out of the averages (summed over triads)
@@ -173,6 +181,9 @@ class Runner:
         self.last_frame_time = None
         self.table_state = None
         self.table_history = collections.deque(maxlen=1200)   # (stamp ns, inner, outer velocity), 2 min at 10 Hz
+        # The last frames (counter, values, stamp ns): a window that opens at a time already past (a
+        # rotation's, anchored at the table's own steady time) takes them from here.
+        self.recent_frames = collections.deque(maxlen=max(1, int(RECENT_FRAMES_S * layout.rate_hz)))
 
     # --- what comes in -------------------------------------------------------------------------------------
 
@@ -186,7 +197,9 @@ class Runner:
                 if run.last_counter is not None and counter <= run.last_counter:
                     restarted = (run.last_counter, run.step_index)
                     self._restart_window(run, stamp_ns)
+                    self.recent_frames.clear()       # they follow the old counter
                 run.last_counter = counter
+                self.recent_frames.append((counter, values, stamp_ns))
                 window = run.window
                 if window is not None:
                     window.add(counter, values, stamp_ns)
@@ -228,6 +241,7 @@ class Runner:
         """Makes a run the current one (frames from now on count for it)."""
         state = self.table_state
         run.initial_error = state.last_error_code if state is not None else 0
+        run.initial_stops = state.stop_count if state is not None else None
         with self.condition:
             self.run = run
 
@@ -276,6 +290,12 @@ class Runner:
             raise Abort(f"sensor stream lost: no raw frame for more than {run.settings.stream_timeout:g} s")
         state = self.table_state
         if state is not None:
+            if run.initial_stops is None:
+                run.initial_stops = state.stop_count       # the first state seen in this run
+            elif state.stop_count != run.initial_stops:
+                # An operator's STOP (or any table/stop) while the run stood between goals: the run must
+                # not go on to move the table again.
+                raise Abort("the table was stopped (table/stop) during the run")
             if not state.connected:
                 raise Abort("table error: the controller is not connected")
             if state.last_error_code not in (0, run.initial_error):
@@ -370,14 +390,31 @@ class Runner:
     def _triads(self, kind):
         return window_module.triads_of(self.layout, kind)
 
-    def _open_window(self, run, kind, duration, skip_time):
-        """A window that opens skip_time after now (the condition holds now) and lasts duration, in frames."""
+    def _open_window(self, run, kind, duration, skip_time, since_ns=None):
+        """A window that opens skip_time after since_ns (when the condition began to hold; default now) and
+        lasts duration, in frames. Frames already in with sample times from then on are taken at once."""
         window = window_module.Window(kind, round(duration * self.layout.rate_hz))
-        window.arm(self.clock_ns() + int(skip_time * 1e9))
+        window.arm((self.clock_ns() if since_ns is None else since_ns) + int(skip_time * 1e9))
         with self.condition:
+            for counter, values, stamp in self.recent_frames:
+                window.add(counter, values, stamp)
+            if window.first_counter is not None and window.epoch is None:
+                window.epoch = run.counter_restarts
             run.window = window
             run.window_restarted = False
         return window
+
+    def _steady_since(self, rates, tolerance):
+        """The stamp (ns) of the first table state of the latest run of states at both rates, or None when the
+        latest state is not at them. The table starts its hold at the first poll it sees steady; its report
+        comes later (by as much as the graph's latency), so a window timed from the report could outlast
+        the hold."""
+        since = None
+        for stamp, inner, outer in reversed(self.table_history):
+            if abs(inner - rates[0]) > tolerance or abs(outer - rates[1]) > tolerance:
+                break
+            since = stamp
+        return since
 
     def _collect(self, run, timeout, check_table=None):
         """Waits for the window's last frame, sending the live average as feedback; returns the window.
@@ -421,7 +458,8 @@ class Runner:
         return window
 
     def _average(self, run, planned, skip_time):
-        """A window at rest: STATIC -> accel observations, REMOVE_OFFSET -> the gyro offsets."""
+        """A window at rest: STATIC -> accel observations (and gyro ones with gyro_at_rest), REMOVE_OFFSET -> the
+        gyro offsets."""
         step = planned.step
         kind = window_module.KIND_OF_COMMAND[step.command]
         self._open_window(run, kind, step.time, skip_time)
@@ -429,10 +467,18 @@ class Runner:
         triads = self._triads(kind)
         pose = planned.window_pose
         if kind == "accel":
-            reference = planned.reference
+            references = {t.name: planned.reference for t in triads}
+            force = None
+            if planned.gyro_reference is not None:
+                # gyro_at_rest: the gyros average the same frames against the Earth rate at the pose, their
+                # offsets removed as in the rotations; the force (gravity) is the g-sensitivity's input.
+                gyros = self._triads("gyro")
+                triads = triads + gyros
+                references.update({t.name: planned.gyro_reference for t in gyros})
+                force = planned.reference
             spec = window_module.window_spec(step.index, kind, window, self.layout.rate_hz, triads,
-                                             references={t.name: reference for t in triads}, pose=pose,
-                                             speed=(0.0, 0.0))
+                                             references=references, offsets=run.offsets, pose=pose,
+                                             speed=(0.0, 0.0), force=force)
             spec = self._with_epoch(window, spec)
             run.observations.extend(self._evaluate(run, spec, window))
         else:
@@ -477,7 +523,10 @@ class Runner:
         if goal.result() is not None:
             self._table_result(goal, "rotate")
             raise Abort("table error: table/rotate ended before the rate was steady")
-        self._open_window(run, "gyro", step.time, settings.rate_settle_time)
+        rates = (step.speed_ia, step.speed_oa)
+        since = self._steady_since(rates, settings.rate_tolerance)
+        self._open_window(run, "gyro", step.time, settings.rate_settle_time,
+                          since_ns=None if since is None else min(since, self.clock_ns()))
         state = self.table_state
 
         def table_failed():
@@ -485,13 +534,15 @@ class Runner:
                 self._table_result(goal, "rotate")   # raises unless the rotation ended well
 
         window = self._collect(run, settings.rate_settle_time + step.time + settings.command_margin, table_failed)
-        if goal.result() is not None:
-            # The table held the rate as long as planned and stopped before the window's last frame came in:
-            # frames late (fine, if they were measured at the rate) or slower than the layout's rate (not fine).
-            if not self.rate_held(window.stamps, (step.speed_ia, step.speed_oa), settings.rate_tolerance):
-                raise Abort(f"the rotation ended before its averaging window was complete: frames of the window "
-                            f"were measured after the table left its rate (does the unit stream at "
-                            f"{self.layout.rate_hz:g} Hz as its layout says?)")
+        # Every frame of the window measured at the rate, by the table's own states around it (waited for:
+        # they may come in after the frames): a window that caught the stop would bias the gyro's scale.
+        last = window.stamps[-1]
+        self._wait(run, lambda: self.table_history and self.table_history[-1][0] >= last, settings.command_margin,
+                   "the table's state after the averaging window")
+        if not self.rate_held(window.stamps, rates, settings.rate_tolerance):
+            raise Abort(f"the table left its rate during the averaging window of step {step.index}: frames of "
+                        f"the window were measured after the rotation ended (does the unit stream at "
+                        f"{self.layout.rate_hz:g} Hz as its layout says?)")
         # The rate is no longer needed: stop at once (cancel = ST with the configured deceleration).
         goal.cancel()
         pose = planned.window_pose
@@ -516,8 +567,8 @@ class Runner:
         result = goal.result()
         if result.status not in (CANCELED, SUCCEEDED):
             # What the cancel asked for is a standing table; an abort without a controller error (code <= 0)
-            # that leaves it standing is that, whatever the table calls it.
-            if result.status != ABORTED or result.error_code > 0:
+            # that leaves it standing is that, whatever the table calls it; but not one somebody else caused.
+            if result.status != ABORTED or result.error_code > 0 or result.error_code in STOPPED_BY_OTHERS:
                 raise Abort(f"table error: table/rotate ended with status {result.status}, "
                             f"error {result.error_code}: {result.message}")
             self._wait(run, self._table_standing, 2.0 + settings.command_margin, "the table to stand")
@@ -560,6 +611,19 @@ class Runner:
                 self.report.warning("table/stop did not answer: cannot confirm the table stopped")
             else:
                 self.report.warning(f"table/stop: {answer}")
+        state = self.table_state
+        if state is not None and not state.connected:
+            # The link is down (the table node sent AB as it lost it, and reconnects): wait a little for a
+            # state that shows the axes standing, so that the recording ends with it.
+            deadline = time.monotonic() + STOP_CONFIRM_S
+            with self.condition:
+                while not self._table_standing() and not self.closing and time.monotonic() < deadline:
+                    self.condition.wait(0.1)
+            if self._table_standing():
+                self.report.warning("the table reconnected: its axes stand")
+            else:
+                self.report.warning(f"the controller is not connected: cannot confirm the table stopped "
+                                    f"(waited {STOP_CONFIRM_S:g} s)")
 
     # --- feedback -----------------------------------------------------------------------------------------
 

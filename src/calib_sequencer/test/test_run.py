@@ -50,6 +50,7 @@ class FakeGoal:
         self.cancel_requested = False
         self.sent = time.monotonic()
         self.steady_since = None
+        self.steady_wall_ns = None
 
     def accepted(self):
         return self._accepted
@@ -79,6 +80,9 @@ class FakeTable:
         self.rates = [0.0, 0.0]
         self.moving = False
         self.motion_ended = 0           # sample-clock ns when the last motion (move, home, stop) ended
+        self.steady_report_delay = 0.0  # s from steady to its report (the graph's latency under load)
+        self.cancel_answer = None       # (status, error code, message) a rotation's cancel ends with
+        self.connected = True           # the controller's link, as the state shows it
         self._lock = threading.Lock()
         self._running = True
         self._thread = threading.Thread(target=self._loop, daemon=True)
@@ -145,13 +149,16 @@ class FakeTable:
         inner_rate, outer_rate, duration = goal.args
         self.moving = True
         if goal.cancel_requested:
-            self._end(goal, run_module.CANCELED, False, 0, "canceled")
+            status, code, message = self.cancel_answer or (run_module.CANCELED, 0, "canceled")
+            self._end(goal, status, False, code, message)
         elif now - goal.started >= RAMP_S:
             self.rates = [inner_rate, outer_rate]
             if goal.steady_since is None:
                 goal.steady_since = now
+                goal.steady_wall_ns = time.time_ns()
+            if not goal._steady and now - goal.steady_since >= self.steady_report_delay:
                 goal._steady = True
-            elif now - goal.steady_since >= duration:
+            if now - goal.steady_since >= duration:
                 self._end(goal, run_module.SUCCEEDED)
 
     def _loop(self):
@@ -166,8 +173,8 @@ class FakeTable:
                     if goal._result is None:
                         self._step(goal, now)
                 state = run_module.TableState(
-                    time.time_ns(), True, self.pose[0], self.pose[1], self.rates[0], self.rates[1],
-                    self.moving, self.moving, self.error[0], self.error[1], self.pose[1])
+                    time.time_ns(), self.connected, self.pose[0], self.pose[1], self.rates[0], self.rates[1],
+                    self.moving, self.moving, self.error[0], self.error[1], self.pose[1], self.stops)
             last = now
             if now >= next_state:
                 self.runner.on_table_state(state)
@@ -328,6 +335,27 @@ def test_every_step_kind_runs_in_order_and_averages_the_frames_its_window_holds(
     assert any(p.state == "averaging" and p.live_names for p in rig.report.feedback_seen)
 
 
+def test_a_gyro_at_rest_static_window_observes_the_gyros_too_against_the_earth_rate(rig_factory):
+    rig = rig_factory()
+    proc = from_mapping({"name": "t", "time_limit": 60, "latitude": 49.2, "gyro_at_rest": True, "steps": [
+        {"command": "REMOVE_OFFSET", "time": 0.2}, {"command": "STATIC", "pos_ia": 0, "pos_oa": 90, "time": 0.4}]})
+    run = run_module.Run(proc, plan_module.make_plan(proc, Limits(), TIMING), SETTINGS)
+    assert Execution(rig, run).join() is None
+    offset, static = ends(rig.report)[1], ends(rig.report)[2]
+    earth = plan_module.earth_rate_at_rest(0.0, 90.0, 49.2, 0.0)
+    assert static["kind"] == "accel" and static["force"] == pytest.approx(plan_module.static_reference(0.0, 90.0))
+    assert static["triads"]["gyro_lo"]["reference"] == pytest.approx(earth)
+    assert static["triads"]["gyro_lo"]["offset_removed"] == offset["offsets"]["gyro_lo"]
+    kinds = {o.triad: o.kind for o in run.observations}
+    assert kinds == {"acc1": "accel", "acc2": "accel", "acc3": "accel", "acc4": "accel",
+                     "gyro_lo": "gyro", "gyro_hi": "gyro"}
+    # The same frames re-averaged offline (the replay's path) give the same observations.
+    sent = [(c, v) for c, v, _ in rig.frames.sent]
+    again = window_module.evaluate(static, sent, LAYOUT)
+    assert [(o.triad, o.kind) for o in again] == [(o.triad, o.kind) for o in run.observations]
+    assert np.allclose([o.raw for o in again], [o.raw for o in run.observations])
+
+
 def test_a_static_window_opens_only_after_the_move_and_its_settling_whenever_late_frames_come_in(rig_factory):
     rig = rig_factory(latency=0.25)            # every frame arrives 0.25 s after it was sampled
     run = procedure({"command": "STATIC", "pos_ia": 0, "pos_oa": 90, "time": 0.2})
@@ -352,12 +380,78 @@ def test_a_rotation_that_ends_before_late_frames_come_in_is_kept_when_they_were_
     assert ends(rig.report)[1]["frames"] == 10
 
 
+def test_a_late_steady_report_still_gets_a_window_inside_the_tables_hold(rig_factory):
+    # The table holds the rate 0.1 s past the window from when it saw the rate steady; its report of that
+    # comes 0.25 s later. A window timed from the report would catch the stop; timed from the table's own
+    # states it lies inside the hold, its first frames already in when the report comes.
+    settings = dataclasses.replace(SETTINGS, stop_latency=0.1)
+    rig = rig_factory()
+    rig.table.steady_report_delay = 0.25
+    run = procedure({"command": "ROTATE", "speed_oa": 10, "time": 0.2}, settings=settings)
+    assert Execution(rig, run).join() is None
+    spec = ends(rig.report)[1]
+    assert spec["frames"] == 10
+    goal = rig.table.goals[-1]
+    stamps = {c: s for c, _, s in rig.frames.sent}
+    first = stamps[spec["first_counter"]]
+    # From the table's steady time (its state at 50 Hz: within a state period), not from the report.
+    assert goal.steady_wall_ns + settings.rate_settle_time * 1e9 - 5e6 <= first
+    assert first <= goal.steady_wall_ns + (settings.rate_settle_time + 0.1) * 1e9
+
+
+def test_a_rotation_cancel_answered_with_a_plain_abort_goes_on(rig_factory):
+    rig = rig_factory()
+    rig.table.cancel_answer = (run_module.ABORTED, 0, "aborted; axes stopped")
+    run = procedure({"command": "ROTATE", "speed_oa": 10, "time": 0.2}, {"command": "MOVE", "pos_ia": 0, "pos_oa": 0})
+    assert Execution(rig, run).join() is None
+    assert [g.kind for g in rig.table.goals] == ["rotate", "move_to"]
+    assert any("answered the cancel with an abort" in w for w in rig.report.warnings)
+
+
+def test_a_rotation_stopped_by_somebody_else_ends_the_run_without_moving_again(rig_factory):
+    # An operator's STOP (table/stop, code -12) as the sequencer cancels its rotation: the run must not go on
+    # to its next move.
+    rig = rig_factory()
+    rig.table.cancel_answer = (run_module.ABORTED, -12, "stopped by table/stop (AB)")
+    run = procedure({"command": "ROTATE", "speed_oa": 10, "time": 0.2}, {"command": "MOVE", "pos_ia": 0, "pos_oa": 0})
+    error = Execution(rig, run).join()
+    assert isinstance(error, run_module.Abort) and "stopped by table/stop" in str(error)
+    assert [g.kind for g in rig.table.goals] == ["rotate"]
+
+
+def test_a_stop_pressed_while_the_table_stands_ends_the_run_before_its_next_move(rig_factory):
+    # STOP (table/stop) during a window at rest ends no goal: the table's stop_count tells the run.
+    rig = rig_factory()
+    run = procedure({"command": "STATIC", "pos_ia": 10, "pos_oa": 0, "time": 1.0},
+                    {"command": "MOVE", "pos_ia": 0, "pos_oa": 0})
+    execution = Execution(rig, run)
+    wait_for(lambda: run.window is not None and run.window.frames, 10, "the window at rest")
+    rig.table.stop(1.0)                       # somebody else's STOP
+    error = execution.join()
+    assert isinstance(error, run_module.Abort) and "stopped (table/stop)" in str(error)
+    assert [g.kind for g in rig.table.goals] == ["move_to"]      # the STATIC's move; never the next
+
+
+def test_an_abort_on_a_lost_controller_link_waits_to_see_the_axes_stand(rig_factory):
+    rig = rig_factory()
+    run = procedure({"command": "STATIC", "pos_ia": 10, "pos_oa": 0, "time": 2.0})
+    execution = Execution(rig, run)
+    wait_for(lambda: run.window is not None and run.window.frames, 10, "the window at rest")
+    rig.table.connected = False               # the table node lost its link (and sent AB)
+    wait_for(lambda: any(w.startswith("table/stop:") for w in rig.report.warnings), 10, "the abort's stop")
+    assert execution.thread.is_alive()        # waiting to see the axes stand
+    rig.table.connected = True                # ... and reconnected
+    error = execution.join()
+    assert isinstance(error, run_module.Abort) and "not connected" in str(error)
+    assert "the table reconnected: its axes stand" in rig.report.warnings
+
+
 def test_frames_slower_than_the_layout_says_abort_a_rotation_that_ended_before_its_window(rig_factory):
     settings = dataclasses.replace(SETTINGS, stop_latency=0.05)
     rig = rig_factory(rate_hz=LAYOUT.rate_hz / 2)
     run = procedure({"command": "ROTATE", "speed_oa": 10, "time": 0.4}, settings=settings)
     error = Execution(rig, run).join()
-    assert isinstance(error, run_module.Abort) and "ended before its averaging window was complete" in str(error)
+    assert isinstance(error, run_module.Abort) and "left its rate during the averaging window of step 1" in str(error)
     assert rig.report.events[-1][:2] == (run_module.ABORT, 1) and not run.observations
 
 

@@ -47,7 +47,8 @@ class Stream:
     def rate_hz(self):
         if self.messages < 2 or self.last_ns == self.first_ns:
             return None
-        return (self.messages - 1) / ((self.last_ns - self.first_ns) * 1e-9)
+        # The sample rate: frames lost on the link (counter gaps) were sampled too.
+        return (self.messages - 1 + self.lost_frames) / ((self.last_ns - self.first_ns) * 1e-9)
 
 
 def _align(offset, n):
@@ -95,6 +96,18 @@ def raw_stream(layout):
                 kinds.append(triad.kind)
     imus = {name: (imu.accel, imu.gyro, f"/imu/{name}/data_raw") for name, imu in layout.imus.items()}
     return Stream(RAW_FRAME_TOPIC, "raw_frame", axes, kinds, groups, imus=imus, frame_id=layout.frame_id.decode())
+
+
+class Blocks:
+    """`for stream, samples, stamps_ns in Blocks(path, topics)`: blocks(), with its streams and Reader kept
+    as attributes once the loop has ended."""
+
+    def __init__(self, path, topics=None):
+        self.path, self.topics = path, topics
+        self.streams = self.reader = None
+
+    def __iter__(self):
+        self.streams, self.reader = yield from blocks(self.path, self.topics)
 
 
 def blocks(path, topics=None):
