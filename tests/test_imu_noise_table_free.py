@@ -89,3 +89,40 @@ def test_the_windows_of_the_example_run_are_free_of_motion():
     assert [c[:2] for c in checked] == [(2, "STATIC"), (3, "STATIC"), (4, "ROTATE"), (5, "ROTATE"), (6, "ROTATE"),
                                         (7, "STATIC"), (8, "STATIC"), (9, "ROTATE")]
     assert not any(moved for *_, moved in checked) and all(ratio < 5 for _, _, ratio, _ in checked)
+
+
+def test_the_table_free_bias_error_is_within_3x_the_table_methods_on_the_same_recording(tumbled):
+    """The issue's figure at a smaller size (an offline tumble of 36 poses, not the rig's 400 s run): the
+    table method fits the same holds with their references (the truth's poses), the table-free one without;
+    over every axis of every accelerometer triad the table-free bias error is at most 3 x the table method's."""
+    from autocal_core.recording import read_run
+    from calib_sequencer.plan import static_reference
+    from calib_solver.estimator import solve_triad
+    from calib_solver.observations import Observation
+    from imu_noise.table_free import mean_sigma
+
+    truth = yaml.safe_load((tumbled / "sim_truth.yaml").read_text())
+    run = read_run(tumbled)
+    rate = run.layout.rate_hz
+    free = table_free_calibration(tumbled).fits
+    free_errors, table_errors = [], []
+    for name, triad in run.layout.triads.items():
+        if triad.kind != "accel":
+            continue
+        values = run.values[:, [run.field_names.index(f) for f in triad.fields]]
+        observations = []
+        for step, (pose, (start, end)) in enumerate(zip(truth["tumble"]["poses"], truth["tumble"]["static_spans_s"])):
+            # The hold less half a second at either end (the firmware's filter settles).
+            samples = values[int((start + 0.5) * rate):int((end - 0.5) * rate)]
+            observations.append(Observation(step=step + 1, kind="accel", triad=name,
+                                            reference=np.asarray(static_reference(*pose)), raw=samples.mean(axis=0),
+                                            samples=len(samples), duration_s=len(samples) / rate,
+                                            std=samples.std(axis=0, ddof=1), sem=mean_sigma(samples)))
+        table = solve_triad(name, observations)
+        true = _raw_bias(truth["triads"][name]["matrix"])
+        table_errors.extend(_raw_bias(table.matrix) - true)
+        free_errors.extend(free[name].bias - true)
+    rms = [float(np.sqrt(np.mean(np.square(e)))) for e in (free_errors, table_errors)]
+    assert len(free_errors) == 12
+    print(f"rms bias error: table-free {rms[0]:.2e} g, table method {rms[1]:.2e} g, ratio {rms[0] / rms[1]:.2f}")
+    assert rms[0] <= 3 * rms[1], rms
