@@ -80,3 +80,10 @@ def test_every_cited_docs_page_exists():
     missing = sorted({f"{path.relative_to(ROOT)}:{number}: docs/{page}"
                       for path, number, page in _docs_citations() if not (ROOT / "docs" / page).is_file()})
     assert not missing, "cited docs pages that do not exist:\n" + "\n".join(missing)
+
+
+def test_the_two_big_nodes_stay_thin():
+    """The sequencer's and the table's ROS nodes stay under 300 lines: what grows belongs in their ROS-free cores."""
+    for node in ("src/calib_sequencer/calib_sequencer/node.py", "src/rotary_table/rotary_table/node.py"):
+        lines = len((ROOT / node).read_text().splitlines())
+        assert lines < 300, f"{node}: {lines} lines"

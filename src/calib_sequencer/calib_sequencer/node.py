@@ -1,15 +1,13 @@
 """The calib_sequencer node: runs a procedure as the calibration/run_procedure action, recording every run to MCAP."""
 
-import pathlib
 import sys
 import threading
 
 import rclpy
-import yaml
 from calib_interfaces.action import RunProcedure
 from calib_interfaces.msg import RawFrame, StepEvent
 from calib_interfaces.srv import Solve
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
@@ -25,6 +23,8 @@ from calib_sequencer import run as run_module
 from calib_sequencer import window as window_module
 from calib_sequencer.recorder import RunDirectory, qos_profile
 from calib_sequencer.recording import Recording
+from calib_sequencer import run_solve
+from calib_sequencer.diagnostics import run_status
 from calib_sequencer.run_solve import RunSolve
 from calib_sequencer.report import STEP_EVENTS, Report
 from calib_sequencer.table_client import TableClient
@@ -91,11 +91,8 @@ class Sequencer(Node):
                                   self._param("table_rotate_slack_s"))
 
     def _load_layout(self):
-        path = self._param("layout_file")
-        if not path:
-            path = str(default_layout_file())
         try:
-            return load_layout(path)
+            return load_layout(self._param("layout_file") or str(default_layout_file()))
         except LayoutError as error:
             self.get_logger().error(f"layout: {error}")
             return None
@@ -116,20 +113,7 @@ class Sequencer(Node):
             s.inner_moving, s.outer_moving, s.last_error_code, s.last_error_text, s.outer_wrap, s.stop_count))
 
     def _publish_diagnostics(self):
-        run, files = self.runner.run, self.recording.files
-        status = DiagnosticStatus(name="calib_sequencer: run", hardware_id="calib_sequencer",
-                                  level=DiagnosticStatus.OK, message="idle")
-        if run is not None and files is not None:
-            status.message = f"running {run.procedure.name} step {run.step_index}/{len(run.procedure.steps)}"
-            status.values = [KeyValue(key="elapsed_s", value=f"{run.elapsed():.1f}"),
-                             KeyValue(key="run_directory", value=str(files.directory))]
-            if run.counter_restarts:
-                status.level = DiagnosticStatus.WARN
-                status.message += f"; the sensor counter restarted {run.counter_restarts} time(s)"
-                status.values.append(KeyValue(key="counter_restarts", value=str(run.counter_restarts)))
-            if run.rejected_frames:
-                status.values.append(KeyValue(key="rejected_frames", value=str(run.rejected_frames)))
-        array = DiagnosticArray(status=[status])
+        array = DiagnosticArray(status=[run_status(self.runner.run, self.recording.files)])
         array.header.stamp = self.get_clock().now().to_msg()
         self.diagnostics.publish(array)
 
@@ -245,18 +229,7 @@ class Sequencer(Node):
         return files.close(run.observations)
 
     def _solve_request(self, run, files, csv_path):
-        """The run's Solve request for an output file (the staging directory's calibration.yaml)."""
-        options = yaml.safe_load(self._param("solver_options_yaml") or "{}") or {}
-        if run.procedure.latitude is not None and isinstance(options, dict):
-            # The automatic references already hold the Earth rate: the solver must not add it again.
-            options.setdefault("earth_rate", "ignore")
-
-        def request_of(output_file):
-            return Solve.Request(observation_file=str(csv_path), output_file=str(output_file),
-                                 options_yaml=yaml.safe_dump(options) if options else "", unit_name=files.unit,
-                                 run_id=files.directory.name, procedure_name=run.procedure.name,
-                                 procedure_hash=run.procedure.sha256)
-        return request_of
+        return run_solve.solve_request(run, files, csv_path, self._param("solver_options_yaml"))
 
     def _solve_early(self, run, files, solve):
         """The last observation is in: the solve starts while the remaining steps (the closing HOME) run."""
@@ -271,29 +244,9 @@ class Sequencer(Node):
                                    f"solve sent")
 
     def _solve_run(self, run, files, csv_path, result, solve):
-        if csv_path is None:
-            result.success = True
-            result.message = f"run complete in {run.elapsed():.1f} s; no observations to solve"
-            return
-        if not solve.sent and not (self._solve.wait_for_service(timeout_sec=self._param("server_timeout_s"))
-                                   and solve.send(self._solve_request(run, files, csv_path))):
-            result.message = f"run recorded in {files.directory}, but calibration/solve is not available"
-            return
-        response = solve.wait(self._param("solve_timeout_s"))
-        if response is None:
-            solve.discard(0.0)
-            result.message = f"run recorded in {files.directory}, but calibration/solve timed out"
-            return
-        if response.success:
-            solve.adopt(response)
-        else:
-            solve.discard(0.0)
-        result.success = bool(response.success)
-        result.calibration_file = response.calibration_file
-        result.residuals = list(response.residuals)
-        result.message = (f"run complete in {run.elapsed():.1f} s (planned {run.plan.total_time:.1f} s); "
-                          + (f"calibration {response.calibration_file}" if response.success
-                             else f"solve failed: {response.message}"))
+        run_solve.finish(solve, run, files, csv_path, result, lambda: self._solve_request(run, files, csv_path),
+                         lambda: self._solve.wait_for_service(timeout_sec=self._param("server_timeout_s")),
+                         self._param("solve_timeout_s"))
 
     def shutdown(self, timeout=5.0):
         """Closes the bag of a run still in progress (SIGINT/SIGTERM), so it needs no recovery.

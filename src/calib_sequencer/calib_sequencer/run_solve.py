@@ -9,6 +9,8 @@ import pathlib
 import shutil
 import threading
 
+import yaml
+
 from calib_sequencer import parameters
 
 STAGING = ".solve"
@@ -62,3 +64,46 @@ class RunSolve:
         if self.sent:
             self.wait(timeout)
         shutil.rmtree(self.staging, ignore_errors=True)
+
+
+def solve_request(run, files, csv_path, options_yaml):
+    """The run's Solve request for an output file (the staging directory's calibration.yaml)."""
+    from calib_interfaces.srv import Solve
+
+    options = yaml.safe_load(options_yaml or "{}") or {}
+    if run.procedure.latitude is not None and isinstance(options, dict):
+        # The automatic references already hold the Earth rate: the solver must not add it again.
+        options.setdefault("earth_rate", "ignore")
+
+    def request_of(output_file):
+        return Solve.Request(observation_file=str(csv_path), output_file=str(output_file),
+                             options_yaml=yaml.safe_dump(options) if options else "", unit_name=files.unit,
+                             run_id=files.directory.name, procedure_name=run.procedure.name,
+                             procedure_hash=run.procedure.sha256)
+    return request_of
+
+
+def finish(solve, run, files, csv_path, result, request_of, solver_ready, solve_timeout):
+    """The run's result from its solve, sent now when it was not sent early (solver_ready(): the service waited for)."""
+    if csv_path is None:
+        result.success = True
+        result.message = f"run complete in {run.elapsed():.1f} s; no observations to solve"
+        return
+    if not solve.sent and not (solver_ready() and solve.send(request_of())):
+        result.message = f"run recorded in {files.directory}, but calibration/solve is not available"
+        return
+    response = solve.wait(solve_timeout)
+    if response is None:
+        solve.discard(0.0)
+        result.message = f"run recorded in {files.directory}, but calibration/solve timed out"
+        return
+    if response.success:
+        solve.adopt(response)
+    else:
+        solve.discard(0.0)
+    result.success = bool(response.success)
+    result.calibration_file = response.calibration_file
+    result.residuals = list(response.residuals)
+    result.message = (f"run complete in {run.elapsed():.1f} s (planned {run.plan.total_time:.1f} s); "
+                      + (f"calibration {response.calibration_file}" if response.success
+                         else f"solve failed: {response.message}"))
