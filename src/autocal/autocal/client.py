@@ -1,5 +1,6 @@
 """A small rclpy client of the rig's graph: the table's and the sequencer's actions, state, frames."""
 
+import os
 import threading
 import time
 
@@ -26,7 +27,11 @@ class ClientError(RuntimeError):
 class RigClient:
     """Spins its own node in a background thread; every call waits with a time-out."""
 
-    def __init__(self, name="autocal_cli", namespace="/"):
+    def __init__(self, name=None, namespace="/"):
+        # A name of this process's own: the table watches a goal's sender by name, and a command that has just
+        # ended may stay in the graph until its participant's lease runs out (0.7 s); the next command of the
+        # same name would then be taken for it leaving (AB in the middle of its move).
+        name = name or f"autocal_cli_{os.getpid()}"
         self.context = Context()
         rclpy.init(context=self.context, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
         # No parameter services: nothing of this client belongs in the run's recorded parameters.
