@@ -14,8 +14,10 @@ import tempfile
 import numpy as np
 import yaml
 
-from calib_sequencer.offline_recording import write_tumbled
-from imu_noise.table_free_run import table_free_calibration
+# bench/ is sys.path[0] when this runs as a script, and bench/imu_noise.py would shadow the package.
+sys.path[:] = [p for p in sys.path if pathlib.Path(p or ".").resolve() != pathlib.Path(__file__).resolve().parent]
+from calib_sequencer.offline_recording import write_tumbled  # noqa: E402
+from imu_noise.table_free_run import table_free_calibration  # noqa: E402
 
 
 def _raw_bias(matrix):

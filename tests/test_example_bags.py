@@ -59,7 +59,7 @@ def test_table_free_recalibration_of_the_tumble_example(tmp_path):
         sigma = np.array([float(x.split("+/-")[1]) for x in numbers])
         true = _raw_bias(truth[name]["matrix"])
         # 12 axes of one fixed recording: a fit with honest sigmas has all of them within 3.5 sigma with
-        # 99.4 % (this one's largest is 3.1; over 8 seeds of 12 poses the rms z-score was 1.005).
+        # 99.4 % (this one's largest is 2.9; over 8 seeds of 12 poses the rms z-score was 0.94).
         assert np.all(np.abs(bias - true) <= 3.5 * sigma), (name, bias, true, sigma)
 
 

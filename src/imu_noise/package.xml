@@ -8,6 +8,7 @@
   <license>MIT</license>
 
   <exec_depend>autocal_core</exec_depend>
+  <exec_depend>calib_solver</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

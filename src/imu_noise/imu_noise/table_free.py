@@ -55,16 +55,13 @@ def _accel_true(p, raw):
     return (raw - p[6:9]) @ (t @ np.diag(p[3:6])).T
 
 
-def mean_sigma(samples, batches=8):
-    """Per column: the standard error of the mean of correlated samples (n, k), from `batches` batch means.
+def mean_sigma(samples):
+    """Per axis: the standard error of the mean of correlated samples (n, 3), as the table method's windows
+    take it (calib_solver.observations.average_window: the firmware's filter correlates neighbouring frames,
+    so std / sqrt(n) would understate it)."""
+    from calib_solver.observations import average_window
 
-    The firmware's filter correlates neighbouring frames, so std / sqrt(n) would understate it."""
-    samples = np.asarray(samples, dtype=float)
-    n = len(samples)
-    if n < 4 * batches:
-        return samples.std(axis=0, ddof=1) / np.sqrt(max(n, 1)) if n > 1 else np.full(samples.shape[1], np.nan)
-    means = np.array([b.mean(axis=0) for b in np.array_split(samples, batches)])
-    return means.std(axis=0, ddof=1) / np.sqrt(batches)
+    return average_window(samples).sem
 
 
 def _covariance(result, floor_s2=0.0):
