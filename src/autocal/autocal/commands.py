@@ -12,9 +12,9 @@ from autocal import rig
 from autocal.graph import Graph, GraphError, dds_environment
 from autocal.progress import Progress
 
-SENSOR_TIMEOUT = 15.0      # s for the first frame of the sensor unit
-TABLE_TIMEOUT = 15.0       # s for the table node to report a connected controller
-SERVER_TIMEOUT = 60.0      # s for the graph's action servers to appear
+SENSOR_TIMEOUT = 15.0      # s for the first frame of the sensor unit, once its node is up
+TABLE_TIMEOUT = 15.0       # s for the table node, once up, to report a connected controller
+SERVER_TIMEOUT = 60.0      # s for the graph's nodes and action servers to appear
 PORT_NODES = ("imu_bridge", "rotary_table")   # the drivers: they open the rig's serial ports
 
 
@@ -215,12 +215,27 @@ def _namespace(args):
 
 
 def _check_hardware(client, rig_):
+    """The nodes first (start-up and discovery: seconds on a loaded machine), then the instruments behind them.
+
+    A node not yet seen is not a silent instrument: each wait says which of the two it was.
+    """
     from autocal.client import ClientError
     try:
+        for topic, node in (("imu/raw_frame", "imu_bridge"), ("table/state", "rotary_table")):
+            client.wait(lambda topic=topic: client.node.count_publishers(topic) > 0, SERVER_TIMEOUT,
+                        f"the {node} node did not appear in the graph (no publisher of {topic})", rig_.alive)
         client.wait(lambda: client.frames > 0, SENSOR_TIMEOUT,
                     f"sensor silent: no frame from {rig_.imu_port}", rig_.alive)
-        client.wait(lambda: client.table_state is not None and client.table_state.connected, TABLE_TIMEOUT,
-                    f"table not responding on {rig_.table_port}", rig_.alive)
+        try:
+            client.wait(lambda: client.table_state is not None and client.table_state.connected, TABLE_TIMEOUT,
+                        f"table not responding on {rig_.table_port}", rig_.alive)
+        except ClientError as exc:
+            state = client.table_state
+            if state is None:
+                why = "the rotary_table node is in the graph but none of its states reached this command"
+            else:
+                why = f"the rotary_table node reports it not connected: {state.last_error_text or 'no answer'}"
+            raise ClientError(f"{exc}; {why}") from None
     except ClientError as exc:
         raise UserError(str(exc)) from None
 
