@@ -226,16 +226,16 @@ def _check_hardware(client, rig_):
                         f"the {node} node did not appear in the graph (no publisher of {topic})", rig_.alive)
         client.wait(lambda: client.frames > 0, SENSOR_TIMEOUT,
                     f"sensor silent: no frame from {rig_.imu_port}", rig_.alive)
+        # The table node publishes its state at every poll, connected or not: until one arrives, this command
+        # has not yet matched it (discovery), which says nothing of the controller.
+        client.wait(lambda: client.table_state is not None, SERVER_TIMEOUT,
+                    "the rotary_table node is in the graph but none of its states reached this command", rig_.alive)
         try:
-            client.wait(lambda: client.table_state is not None and client.table_state.connected, TABLE_TIMEOUT,
+            client.wait(lambda: client.table_state.connected, TABLE_TIMEOUT,
                         f"table not responding on {rig_.table_port}", rig_.alive)
         except ClientError as exc:
-            state = client.table_state
-            if state is None:
-                why = "the rotary_table node is in the graph but none of its states reached this command"
-            else:
-                why = f"the rotary_table node reports it not connected: {state.last_error_text or 'no answer'}"
-            raise ClientError(f"{exc}; {why}") from None
+            text = client.table_state.last_error_text or "no answer"
+            raise ClientError(f"{exc}; the rotary_table node reports it not connected: {text}") from None
     except ClientError as exc:
         raise UserError(str(exc)) from None
 

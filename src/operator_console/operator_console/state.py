@@ -64,6 +64,7 @@ class ConsoleState:
         self.frames = 0
         self.lost_frames = 0
         self._rate_window = collections.deque()   # receive times of the last second of frames
+        self._first_frame = None       # receive time of the first frame this state took
         self.run = None
         self.last_goal = None
         self.limits = None
@@ -98,6 +99,8 @@ class ConsoleState:
             row = [values[i] if i is not None else math.nan for i in self._columns]
             self.samples.append(now - self.t0, row)
             self.frames += 1
+            if self._first_frame is None:
+                self._first_frame = now
             self.lost_frames = int(lost_frames)
             window = self._rate_window
             window.append(now)
@@ -146,6 +149,19 @@ class ConsoleState:
         with self._lock:
             return dict(self.table) if self.table else None
 
+    def _frame_rate(self, now):
+        """Frames per second over the last second; over less while this state has not yet seen a whole second.
+
+        A state taken on a rig a moment ago (the console switched to it) counts its first frames over the time
+        since they began, not over a second it did not watch; until a quarter second is in, 0 (not measured).
+        """
+        window = self._rate_window
+        recent = sum(1 for t in window if t >= now - 1.0)
+        if self._first_frame is None or now - self._first_frame >= 1.0 or not recent:
+            return float(recent)
+        span = window[-1] - window[0]
+        return round((len(window) - 1) / span, 3) if span >= 0.25 else 0.0
+
     def snapshot(self):
         """The whole state as plain JSON data (GET /api/state and every push)."""
         now = self._clock()
@@ -158,8 +174,7 @@ class ConsoleState:
                 table["wrap_left"] = (None if self.cable_wrap is None or wrap is None
                                       else round(self.cable_wrap - abs(wrap), 3))
             bridge = next((d["values"] for d in self.diagnostics.values() if d["node"] == "imu_bridge"), {})
-            recent = sum(1 for t in self._rate_window if t >= now - 1.0)
-            link = {"frames": self.frames, "frame_rate_hz": float(recent), "lost_frames": self.lost_frames,
+            link = {"frames": self.frames, "frame_rate_hz": self._frame_rate(now), "lost_frames": self.lost_frames,
                     "bridge": {k: bridge[k] for k in BRIDGE_COUNTERS if k in bridge}}
             diagnostics = [{k: v for k, v in d.items() if k != "received"} | {"age_s": round(now - d["received"], 1)}
                            for d in sorted(self.diagnostics.values(), key=lambda d: d["name"])]

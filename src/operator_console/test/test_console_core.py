@@ -52,6 +52,26 @@ def test_the_state_maps_frame_fields_by_name_counts_the_rate_and_takes_homed_fro
     assert state.snapshot()["diagnostics"][0]["node"] == "rotary_table"
 
 
+def test_a_state_taken_a_moment_ago_rates_its_frames_over_the_time_it_watched():
+    # The console switched to a rig 0.3 s ago: 15 frames at 50 Hz are 50 Hz, not 15 in "the last second".
+    clock = Clock()
+    state = ConsoleState(["acc1.x"], [], clock=clock)
+    for i in range(5):
+        clock.t += 0.02
+        state.on_frame(["acc1.x"], [0.5], 0)
+    assert state.snapshot()["link"]["frame_rate_hz"] == 0.0        # 0.08 s in: not measured yet
+    for i in range(10):
+        clock.t += 0.02
+        state.on_frame(["acc1.x"], [0.5], 0)
+    assert state.snapshot()["link"]["frame_rate_hz"] == pytest.approx(50.0, rel=1e-6)
+    for i in range(100):
+        clock.t += 0.02
+        state.on_frame(["acc1.x"], [0.5], 0)
+    assert state.snapshot()["link"]["frame_rate_hz"] in (50.0, 51.0)   # a whole second watched: the count
+    clock.t += 2.0
+    assert state.snapshot()["link"]["frame_rate_hz"] == 0.0        # and silence is 0
+
+
 @pytest.mark.parametrize("body, limit", [({"ia": 181, "oa": 0}, "inner_min/inner_max"),
                                          ({"ia": 0, "oa": -181}, "outer_min/outer_max"),
                                          ({"ia": 0, "oa": 0, "speed": 41}, "max_speed"),
