@@ -102,6 +102,8 @@ def main():
                         help="subscribe to imu/raw_frame only (default: every topic, as a recorder would)")
     parser.add_argument("--robot", action="store_true",
                         help="the bridge as in a robot's graph: namespace /robot, every reader under it")
+    parser.add_argument("--reader-priority", type=int, default=0,
+                        help="the bridge's reader_priority (1-99: SCHED_FIFO for its reading thread; default 0)")
     parser.add_argument("--sink", type=float, default=0.0, help=argparse.SUPPRESS)
     args = parser.parse_args()
     namespace = "/robot" if args.robot else "/"
@@ -121,6 +123,7 @@ def main():
         bridge = NodeProcess("imu_bridge", ["--ros-args", "--params-file",
                                             str(ROOT / "install/imu_bridge/share/imu_bridge/config/imu_bridge.yaml"),
                                             "-p", f"port:={pty.path}", "-p", f"rate_hz:={args.rate}",
+                                            "-p", f"reader_priority:={args.reader_priority}",
                                             *(["-r", f"__ns:={namespace}"] if args.robot else [])],
                              env=ros_environment(), log_dir=tmp)
         subscriber = Subscriber(context, layout, everything=False, namespace=namespace)
@@ -180,6 +183,7 @@ def main():
     print(f"imu_bridge node{' in namespace /robot' if args.robot else ''}, load average "
           f"{os.getloadavg()[0]:.2f}, SCC4 frames over a pty at {args.rate:.0f} frames/s for {args.seconds:.0f} s "
           f"({total} frames; achieved write rate {(total - 1) / send_span:.1f} frames/s)")
+    print(f"  reading thread: {diag.get('reader_scheduling', '?')}")
     print(f"  raw frames received: {len(measured)} of {total}")
     print(f"  bridge counts during the run: lost {int(diag['lost_frames']) - int(base['lost_frames'])}, "
           f"rejected {int(diag['rejected_frames']) - int(base['rejected_frames'])}, "

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import yaml
 from calib_interfaces.msg import RawFrame
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.qos import ReliabilityPolicy
@@ -149,3 +150,34 @@ def test_sensor_data_qos_and_bad_settings(node_processes, pty, ros_context):
         refused = start_bridge(node_processes, pty, "-p", setting)
         wait_for(lambda: not refused.alive(), 60, message=f"the bridge to refuse {setting}")
         assert refused.process.returncode == 2 and said in refused.output(), refused.output()
+
+
+def _scheduling(pid):
+    """(policy, rt_priority) of each thread of a process, from /proc (policy 1: SCHED_FIFO)."""
+    import pathlib
+    out = {}
+    for task in pathlib.Path(f"/proc/{pid}/task").iterdir():
+        fields = (task / "stat").read_text().rsplit(")", 1)[1].split()
+        out[int(task.name)] = (int(fields[38]), int(fields[37]))   # stat fields 41 and 40
+    return out
+
+
+def test_reader_priority_puts_the_reading_thread_alone_under_sched_fifo(node_processes, pty, ros_context):
+    import os
+    if os.geteuid() != 0:
+        pytest.skip("SCHED_FIFO needs CAP_SYS_NICE: this test runs as root")
+    bridge = start_bridge(node_processes, pty, *ROBOT, "-p", "reader_priority:=20")
+    listener = Listener(ros_context, {"/robot/diagnostics": DiagnosticArray}, name="priority_probe")
+    try:
+        def scheduling():
+            for array in reversed(listener.get("/robot/diagnostics")):
+                for status in array.status:
+                    if status.name == "imu_bridge: sensor link":
+                        return {kv.key: kv.value for kv in status.values}["reader_scheduling"]
+        said = wait_for(scheduling, 60, message="the bridge's diagnostics", processes=[bridge])
+    finally:
+        listener.close()
+    assert said == "SCHED_FIFO 20"
+    threads = _scheduling(bridge.pid)
+    assert sorted(v for v in threads.values() if v[0] == 1) == [(1, 20)], threads   # one thread: the reader
+    assert threads[bridge.pid] == (0, 0), threads                                  # the node's own: normal

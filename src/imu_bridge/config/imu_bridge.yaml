@@ -19,6 +19,7 @@ imu_bridge:
     reconnect_min_s: 0.2
     reconnect_max_s: 5.0
     confirm_silence_s: 0.0005  # a frame followed by this much silence has its length proven
+    reader_priority: 0         # 1-99: SCHED_FIFO for the port's reading thread (a robot's driver; docs/lab.md)
     diagnostics_period_s: 1.0
     queue_depth: 100
     publish_temperature: true

@@ -64,6 +64,8 @@ PARAMS = (
     Param("reconnect_max_s", 5.0, "longest back-off before reopening a lost port, s", (0.01, 60.0)),
     Param("confirm_silence_s", 0.0005, "silence after a frame that proves its length when no next header "
           "follows yet, s", (0.0001, 0.1)),
+    Param("reader_priority", 0, "SCHED_FIFO priority (1-99) of the thread that reads the port and publishes "
+          "the frames; 0: normal scheduling (needs CAP_SYS_NICE or an rtprio limit, see docs/lab.md)", (0, 99)),
     Param("diagnostics_period_s", 1.0, "period of /diagnostics, s", (0.05, 60.0)),
     Param("queue_depth", 100, "publisher history depth", (1, 10_000)),
     Param("publish_temperature", True, "publish imu/temperature/<sensor>"),
@@ -146,7 +148,7 @@ class ImuBridge(Node):
         self.link = SerialLink(
             p["port"], p["baud"], self._on_data, on_open=self._on_open, on_idle=self._on_idle,
             min_backoff_s=p["reconnect_min_s"], max_backoff_s=max(p["reconnect_min_s"], p["reconnect_max_s"]),
-            confirm_s=p["confirm_silence_s"], log=self._log)
+            confirm_s=p["confirm_silence_s"], log=self._log, priority=p["reader_priority"])
         self.create_timer(p["diagnostics_period_s"], self._publish_diagnostics)
         self.link.start()
         self.get_logger().info(
@@ -453,7 +455,7 @@ class ImuBridge(Node):
             "crc_failures": stats.crc_failures, "checksum": "CRC-16/CCITT-FALSE" if self.layout.crc else "none",
             "skipped_bytes": stats.skipped_bytes, "counter_resets": stats.counter_resets,
             "bytes_read": link.bytes_read, "layout": self.layout.path, "calibration": self.calibration_status,
-            "sample_period_s": f"{self.clock_model.period:.9f}",
+            "sample_period_s": f"{self.clock_model.period:.9f}", "reader_scheduling": link.scheduling,
         }
         if latencies:
             values["latency_ms_median"] = f"{1e3 * float(np.median(latencies)):.3f}"

@@ -1,5 +1,6 @@
 """The sensor unit's serial port read in a thread of its own, reopened with back-off when it fails."""
 
+import os
 import select
 import threading
 import time
@@ -17,10 +18,15 @@ class SerialLink:
     to know whether silence follows). A port that fails to open or to read is closed and reopened after
     a back-off that doubles from min_backoff_s to max_backoff_s; state, last_error and reconnects
     say what happened.
+
+    priority 1-99 runs the reading thread under SCHED_FIFO at that priority (Linux; needs CAP_SYS_NICE
+    or an RLIMIT_RTPRIO that allows it): the thread that reads and publishes every frame is then not
+    made to wait behind the machine's other processes. Refused, it reads at normal priority and
+    `scheduling` says why; 0 (the default) leaves the scheduling alone.
     """
 
     def __init__(self, port, baud, on_data, on_open=None, on_idle=None, min_backoff_s=0.2,
-                 max_backoff_s=5.0, idle_s=0.05, confirm_s=0.002, clock=time.time, log=None):
+                 max_backoff_s=5.0, idle_s=0.05, confirm_s=0.002, clock=time.time, log=None, priority=0):
         self.port = port
         self.baud = baud
         self._on_data = on_data
@@ -36,6 +42,8 @@ class SerialLink:
         self.last_error = ""
         self.opens = 0
         self.bytes_read = 0
+        self.priority = priority
+        self.scheduling = "normal"
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=f"serial {port}", daemon=True)
 
@@ -54,7 +62,20 @@ class SerialLink:
             self._thread.join(timeout)
         self.state = CLOSED
 
+    def _set_priority(self):
+        if not self.priority:
+            return
+        try:
+            # pid 0: the calling thread only (Linux schedules threads), not the node's other threads.
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.priority))
+        except (OSError, AttributeError) as exc:
+            self.scheduling = f"normal (SCHED_FIFO {self.priority} refused: {exc})"
+            self._log("warn", f"reading {self.port} at normal priority: SCHED_FIFO {self.priority} refused: {exc}")
+            return
+        self.scheduling = f"SCHED_FIFO {self.priority}"
+
     def _run(self):
+        self._set_priority()
         while not self._stop.is_set():
             try:
                 self._serve()
