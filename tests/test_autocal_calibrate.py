@@ -29,6 +29,24 @@ def command(tmp_path):
         cmd.kill()
 
 
+def _every_stream_is_recorded_from_before_the_first_step(bag):
+    """Each IMU stream, temperature and raw-frame topic has a message in the bag before step 1 starts: the
+    recording covers the whole run, not the run less the time its subscriptions took to match."""
+    from mcap.reader import make_reader
+    first = {}
+    with open(bag, "rb") as stream:
+        reader = make_reader(stream)
+        for _, channel, message in reader.iter_messages():
+            first.setdefault(channel.topic, message.log_time)
+    with open(bag, "rb") as stream:
+        starts = [m.log_time_ns for m in read_ros2_messages(stream, topics=["/calibration/step_events"])
+                  if m.ros_msg.event == 0]
+    streams = {t: ns for t, ns in first.items() if t.startswith("/imu/")}
+    assert "/imu/raw_frame" in streams and any("/data_raw" in t for t in streams), sorted(first)
+    late = {t: (ns - min(starts)) / 1e9 for t, ns in streams.items() if ns > min(starts)}
+    assert not late, f"streams first recorded after step 1 began (s later): {late}"
+
+
 def test_calibrate_sim_short_procedure_leaves_a_complete_run_directory(command, tmp_path):
     cmd = command("calibrate", "--sim", "--procedure", SHORT, "--out", tmp_path / "runs", "--seed", 11)
     assert cmd.wait(600) == 0, cmd.text
@@ -41,6 +59,7 @@ def test_calibrate_sim_short_procedure_leaves_a_complete_run_directory(command, 
                  "sim_truth.yaml", "bag/metadata.yaml"):
         assert (run / name).is_file(), name
     assert list((run / "bag").glob("*.mcap"))
+    _every_stream_is_recorded_from_before_the_first_step(next((run / "bag").glob("*.mcap")))
     cal = calibration_file.load(run / "calibration.yaml")
     assert set(cal.triads) == SCC4_TRIADS
     truth = yaml.safe_load((run / "sim_truth.yaml").read_text())

@@ -130,9 +130,11 @@ class Sequencer(Node):
         if not self._busy.acquire(blocking=False):
             goal_handle.abort()
             return RunProcedure.Result(success=False, message="a run is in progress")
+        self.recording.arm(True)    # the run's subscriptions match their publishers while it is prepared
         try:
             return self._execute_locked(goal_handle)
         finally:
+            self.recording.arm(False)
             self._busy.release()
 
     def _execute_locked(self, goal_handle):
@@ -209,16 +211,12 @@ class Sequencer(Node):
         files = RunDirectory.open(goal.output_root or self._param("output_root"), goal.unit_name,
                                   run.procedure, run.plan, self._rig_parameters, self.layout, topics)
         with self.runner.condition:
-            for topic, (type_name, offered) in self.recording.topics.items():
-                if topic not in snapshot:
-                    files.recorder.add_topic(topic, type_name, offered_qos=offered)
             self.runner.report = Report(self, goal_handle, run, files)
-            self.recording.files = files
+            self.recording.open(files, snapshot)
             # The raw frames' subscription is made for the run: a frame of a run before this one proves nothing.
             self.runner.last_frame_time = None
             self.runner.begin(run)
-        if self.io.executor is not None:   # the run's subscriptions now, not at the discovery timer's next tick
-            self.io.executor.create_task(self.recording.discover)
+        self.recording.wait_for_streams(lambda: self._closing)
         return files
 
     def _close_run(self, run, files):
