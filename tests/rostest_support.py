@@ -140,10 +140,13 @@ def scratch_directory(text):
 class Command:
     """The autocal command as a process whose output lines are collected as they come."""
 
-    def __init__(self, *args, cwd, env=None):
+    def __init__(self, *args, cwd, env=None, sigint_ignored=False):
+        # sigint_ignored: started as a script's background job is (SIGINT ignored, inherited).
         self.process = subprocess.Popen([str(executable("autocal")), *map(str, args)], env=env or ros_environment(),
                                         cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                                        stdin=subprocess.DEVNULL, start_new_session=True)
+                                        stdin=subprocess.DEVNULL, start_new_session=True,
+                                        preexec_fn=(lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+                                        if sigint_ignored else None)
         self.lines = []
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()

@@ -21,8 +21,8 @@ SCC4_TRIADS = {"gyro_lo", "gyro_hi", "acc1", "acc2", "acc3", "acc4"}
 def command(tmp_path):
     started = []
 
-    def start(*args):
-        started.append(Command(*args, cwd=tmp_path))
+    def start(*args, **options):
+        started.append(Command(*args, cwd=tmp_path, **options))
         return started[-1]
     yield start
     for cmd in started:
@@ -84,7 +84,9 @@ def test_calibrate_sim_short_procedure_leaves_a_complete_run_directory(command, 
 
 
 def test_ctrl_c_stops_the_table_and_keeps_the_recording(command, tmp_path):
-    cmd = command("calibrate", "--sim", "--procedure", SHORT, "--out", tmp_path / "runs")
+    # Started as a script's background job is, with SIGINT ignored: the command still takes it (a soak run
+    # from such a job lost both Ctrl-C tests: the run went on to its end).
+    cmd = command("calibrate", "--sim", "--procedure", SHORT, "--out", tmp_path / "runs", sigint_ignored=True)
     wait_for(lambda: any(line.startswith("step 4/") for line in cmd.lines), 300,
              message="the run to reach step 4", interval=0.1)
     scratch = scratch_directory(cmd.text)

@@ -129,8 +129,11 @@ def _parser():
 
 def main(argv=None):
     args = _parser().parse_args(argv)
-    # SIGTERM ends the command the way Ctrl-C does: the table is stopped before exit.
+    # SIGTERM ends the command the way Ctrl-C does: the table is stopped before exit. SIGINT too, always: a
+    # command started in a script's background job inherits SIGINT ignored, and Python leaves it so, so
+    # `kill -INT` would not stop a table it drives.
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         return commands.run(args)
     except commands.UserError as exc:
