@@ -167,3 +167,22 @@ def test_port_missing_at_start_then_appearing(ros_context, node_processes, emula
     finally:
         client.close()
         proc.close()
+
+
+def test_diagnostics_keep_coming_when_a_poll_takes_longer_than_its_period(ros_context, node_processes,
+                                                                          emulator_factory):
+    from rig_sim.esp301 import Esp301Config
+
+    # 10 ms a reply: a poll (9 queries) takes about 0.1 s, twice its 0.05 s period, so the poll timer is due
+    # whenever it ends. The diagnostics (every 0.2 s here) must not wait behind it.
+    emulator = emulator_factory(Esp301Config(reply_latency_s=0.01))
+    proc = start_table(node_processes, emulator, "diagnostics_period_s:=0.2")
+    client = TableClient(ros_context)
+    try:
+        wait_for(lambda: client.states and client.states[-1].connected and client.diagnostics, 30,
+                 message="the table connected, its diagnostics in", processes=[proc])
+        before, t0 = len(client.diagnostics), time.monotonic()
+        wait_for(lambda: time.monotonic() - t0 >= 3.0 and len(client.diagnostics) - before >= 10, 10,
+                 message="ten diagnostics in 3 s (15 due)", processes=[proc])
+    finally:
+        client.close()

@@ -181,8 +181,11 @@ def test_rotate_for_a_duration(table):
     steady = [f for f in fb if f.steady]
     assert steady and all(f.inner_velocity == pytest.approx(10.0, abs=0.1) for f in steady)
     assert all(f.outer_velocity == pytest.approx(-5.0, abs=0.1) for f in steady)
-    # Held about a second once steady, then stopped.
-    assert 0.8 <= len(steady) * 0.05 <= 2.5
+    # Held about a second once steady, then stopped: told by the angle turned at the rate between the first and
+    # the last steady poll (a count of polls times their period is not: a loaded machine polls less often;
+    # 6 polls in that second were seen once).
+    held = (steady[-1].inner_position - steady[0].inner_position) / 10.0
+    assert 0.7 <= held <= 2.5, held
     assert standing(emu)
     commands = sent(emu, t0)
     assert "1MV+" in commands and "2PA-359.999" in commands  # the outer axis' backstop at the wrap

@@ -125,7 +125,10 @@ class RotaryTableNode(Node):
         self._servers = [self._action(kind) for kind in KINDS]
         self.create_service(Trigger, "table/stop", self._on_stop, callback_group=MutuallyExclusiveCallbackGroup())
         self.create_timer(config.poll_period, self._poll, callback_group=poller)
-        self.create_timer(p["diagnostics_period"], self._publish_diagnostics, callback_group=poller)
+        # Not in the poller's group: a poll that takes its whole period (a slow controller, a loaded machine)
+        # would leave the diagnostics timer never picked, and /diagnostics silent while the table runs.
+        self.create_timer(p["diagnostics_period"], self._publish_diagnostics,
+                          callback_group=MutuallyExclusiveCallbackGroup())
         self.create_timer(WATCH_PERIOD, self._watch_senders, callback_group=MutuallyExclusiveCallbackGroup())
         self.get_logger().info(f"rotary_table on {p['port']} at {p['baud']} baud, inner axis {config.inner_axis}, "
                                f"outer axis {config.outer_axis}; limits {limits}")
