@@ -291,7 +291,14 @@ def test_bad_bytes_are_counted_and_never_published(node_processes, pty, listen):
         diag = listener.diagnostics()
         return diag if diag and int(diag[0]["frames"]) - int(before["frames"]) == len(intact) else None
 
-    after = wait_for(final, 10, message="diagnostics after the faults")[0]
+    try:
+        after = wait_for(final, 10, message="diagnostics after the faults")[0]
+    except TimeoutError:
+        # Seen once (1 of 4 whole-suite runs): say what the counters were, for the defect's hunt.
+        diag = listener.diagnostics()
+        counts = {k: int(diag[0][k]) - int(before[k]) for k in ("frames", "lost_frames", "rejected_frames", "resyncs",
+                                                                 "counter_resets")} if diag else None
+        pytest.fail(f"the bridge's counts after the faults (deltas) {counts}, {len(intact)} intact frames published")
     delta = {k: int(after[k]) - int(before[k]) for k in ("lost_frames", "rejected_frames", "resyncs")}
     # lost: truncated + nan + bad_id + dropped + the frames before garbage; rejected: truncated + nan +
     # the frames before garbage; resyncs: garbage + bad_id + ff_run
