@@ -242,12 +242,17 @@ def test_bad_bytes_are_counted_and_never_published(node_processes, pty, listen):
     # was decoded (an earlier one would leave frames of the writer inside the difference below).
 
     def settled():
+        # Two diagnostics in a row with the same frame count, the writer's last frame published: the count
+        # has every frame of the writer. (frames >= frames received here was not enough: frames the bridge
+        # published before this listener matched count there, not here, so a message from before the writer's
+        # last frames could pass; the difference below then never matched: seen once in 4 suite runs.)
         raws = listener.get("/imu/raw_frame")
-        diag = listener.diagnostics()
-        return diag if (raws and raws[-1].sample_counter == first - 1 and diag
-                        and int(diag[0]["frames"]) >= len(raws)) else None
+        links = [{kv.key: kv.value for kv in st.values} for a in listener.get("/diagnostics") for st in a.status
+                 if st.name == "imu_bridge: sensor link"]
+        return listener.diagnostics() if (raws and raws[-1].sample_counter == first - 1 and len(links) >= 2
+                                          and links[-1]["frames"] == links[-2]["frames"]) else None
 
-    before = wait_for(settled, 10, message="diagnostics counting every frame of the writer")[0]
+    before = wait_for(settled, 15, message="diagnostics counting every frame of the writer")[0]
     # Faults between intact frames, each kind five times, counters carry on through all of them.
     intact, stream, counter = [], [], first
     plan = ["truncated", "nan", "garbage", "bad_id", "dropped", "ff_run"] * 5 + ["intact"] * 5
