@@ -35,13 +35,22 @@ class Listener:
         with self._lock:
             return list(self.messages[topic])
 
-    def diagnostics(self):
+    def link_statuses(self, topic="/diagnostics"):
+        """Every diagnostics status of the bridge's sensor link received on topic, oldest first."""
+        return [status for array in self.get(topic) for status in array.status
+                if status.name == "imu_bridge: sensor link"]
+
+    def link_values(self, topic="/diagnostics"):
+        """The values (dict) of every link status received on topic, oldest first."""
+        return [{kv.key: kv.value for kv in status.values} for status in self.link_statuses(topic)]
+
+    def diagnostics(self, topic="/diagnostics"):
         """The bridge's latest diagnostics values (dict) and level, or None."""
-        for array in reversed(self.get("/diagnostics")):
-            for status in array.status:
-                if status.name == "imu_bridge: sensor link":
-                    return {kv.key: kv.value for kv in status.values}, status.level, status.message
-        return None
+        statuses = self.link_statuses(topic)
+        if not statuses:
+            return None
+        status = statuses[-1]
+        return {kv.key: kv.value for kv in status.values}, status.level, status.message
 
     def close(self):
         self.executor.shutdown()

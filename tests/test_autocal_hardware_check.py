@@ -4,10 +4,10 @@ node reported."""
 
 import os
 
-from rostest_support import Command, wait_for
+from rostest_support import ROOT, Command, wait_for
 from test_rig_sim_node import start_node
 
-PROCEDURE = os.path.join(os.path.dirname(__file__), "..", "src", "calib_sequencer", "procedures", "short.yaml")
+PROCEDURE = ROOT / "src" / "calib_sequencer" / "procedures" / "short.yaml"
 
 
 def test_a_silent_table_port_is_named_with_the_table_nodes_own_error(node_processes, tmp_path):

@@ -247,8 +247,7 @@ def test_bad_bytes_are_counted_and_never_published(node_processes, pty, listen):
         # published before this listener matched count there, not here, so a message from before the writer's
         # last frames could pass; the difference below then never matched: seen once in 4 suite runs.)
         raws = listener.get("/imu/raw_frame")
-        links = [{kv.key: kv.value for kv in st.values} for a in listener.get("/diagnostics") for st in a.status
-                 if st.name == "imu_bridge: sensor link"]
+        links = listener.link_values()
         return listener.diagnostics() if (raws and raws[-1].sample_counter == first - 1 and len(links) >= 2
                                           and links[-1]["frames"] == links[-2]["frames"]) else None
 

@@ -162,22 +162,41 @@ def _scheduling(pid):
     return out
 
 
-def test_reader_priority_puts_the_reading_thread_alone_under_sched_fifo(node_processes, pty, ros_context):
+def _can_use_sched_fifo():
+    """Whether this machine lets this user run a thread under SCHED_FIFO (CAP_SYS_NICE or an rtprio limit):
+    asked of a thread of this process that ends right after."""
     import os
-    if os.geteuid() != 0:
-        pytest.skip("SCHED_FIFO needs CAP_SYS_NICE: this test runs as root")
+    import threading
+    allowed = []
+
+    def probe():
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(20))
+            allowed.append(True)
+        except OSError:
+            allowed.append(False)
+    thread = threading.Thread(target=probe)
+    thread.start()
+    thread.join()
+    return allowed[0]
+
+
+def test_reader_priority_puts_the_reading_thread_alone_under_sched_fifo(node_processes, pty, ros_context):
+    # Where the machine refuses SCHED_FIFO to this user, the bridge must say so and read at normal priority.
+    allowed = _can_use_sched_fifo()
     bridge = start_bridge(node_processes, pty, *ROBOT, "-p", "reader_priority:=20")
     listener = Listener(ros_context, {"/robot/diagnostics": DiagnosticArray}, name="priority_probe")
     try:
-        def scheduling():
-            for array in reversed(listener.get("/robot/diagnostics")):
-                for status in array.status:
-                    if status.name == "imu_bridge: sensor link":
-                        return {kv.key: kv.value for kv in status.values}["reader_scheduling"]
-        said = wait_for(scheduling, 60, message="the bridge's diagnostics", processes=[bridge])
+        said = wait_for(lambda: [v["reader_scheduling"] for v in listener.link_values("/robot/diagnostics")], 60,
+                        message="the bridge's diagnostics", processes=[bridge])[-1]
     finally:
         listener.close()
-    assert said == "SCHED_FIFO 20"
     threads = _scheduling(bridge.pid)
-    assert sorted(v for v in threads.values() if v[0] == 1) == [(1, 20)], threads   # one thread: the reader
     assert threads[bridge.pid] == (0, 0), threads                                  # the node's own: normal
+    fifo = sorted(v for v in threads.values() if v[0] == 1)
+    if allowed:
+        assert said == "SCHED_FIFO 20"
+        assert fifo == [(1, 20)], threads                                          # one thread: the reader
+    else:
+        assert said.startswith("normal (SCHED_FIFO 20 refused: "), said
+        assert fifo == [], threads
