@@ -15,7 +15,6 @@ from autocal.progress import Progress
 SENSOR_TIMEOUT = 15.0      # s for the first frame of the sensor unit, once its node is up
 TABLE_TIMEOUT = 15.0       # s for the table node, once up, to report a connected controller
 SERVER_TIMEOUT = 60.0      # s for the graph's nodes and action servers to appear
-PORT_NODES = ("imu_bridge", "rotary_table")   # the drivers: they open the rig's serial ports
 
 
 class UserError(RuntimeError):
@@ -168,7 +167,8 @@ class _Rig:
             tail = self.graph.log_tail(name, 6)
             raise UserError(f"node {name} ended (exit {code}); its log {self.graph.log_dir / (name + '.log')}:\n{tail}")
 
-    def start(self, nodes=("imu_bridge", "rotary_table", "calib_solver", "calib_sequencer")):
+    def start(self, nodes=("imu_bridge", "rotary_table", "calib_solver", "calib_sequencer"), wait_ports=True):
+        """Starts the nodes (and the simulator); wait_ports=False returns at once, wait_ports() then waits."""
         if self.attached:
             return
         overrides = {
@@ -186,21 +186,25 @@ class _Rig:
                 if self.run_index:
                     sim["run_index"] = self.run_index
                 self.graph.start("rig_sim", sim)
-                # The nodes that open no port start beside the simulator: their start-up (seconds of
-                # imports on a busy machine) overlaps its own instead of following it.
-                for name in [n for n in nodes if n not in PORT_NODES]:
-                    self.graph.start(name, overrides[name])
-                deadline = time.monotonic() + 30.0
-                while not (os.path.exists(self.table_port) and os.path.exists(self.imu_port)):
-                    self.alive()
-                    if time.monotonic() > deadline:
-                        raise UserError("the simulated rig did not create its serial ports within 30 s")
-                    time.sleep(0.05)
+            # Every node starts beside the simulator: their start-up (seconds of imports on a busy
+            # machine) overlaps its own, and the two that open its ports open them as they appear.
             for name in nodes:
-                if name not in self.graph.processes:
-                    self.graph.start(name, overrides[name])
+                self.graph.start(name, overrides[name])
         except GraphError as exc:
             raise UserError(str(exc)) from None
+        if wait_ports:
+            self.wait_ports()
+
+    def wait_ports(self):
+        """The simulator's serial ports exist (30 s at most; a simulator that ended says why)."""
+        if not self.sim or self.attached:
+            return
+        deadline = time.monotonic() + 30.0
+        while not (os.path.exists(self.table_port) and os.path.exists(self.imu_port)):
+            self.alive()
+            if time.monotonic() > deadline:
+                raise UserError("the simulated rig did not create its serial ports within 30 s")
+            time.sleep(0.05)
 
     def stop(self):
         self.graph.stop()
@@ -291,8 +295,10 @@ def run_procedure(args, procedure, plan, params_file, params, layout, out, unit,
     handle = None
     result = None
     try:
-        rig_.start()
+        rig_.start(wait_ports=False)
+        # The command's own ROS start-up overlaps the nodes'.
         client = RigClient(namespace=rig_.namespace)
+        rig_.wait_ports()
         _check_hardware(client, rig_)
         progress = Progress()
         goal = RunProcedure.Goal(output_root=str(out), unit_name=unit)

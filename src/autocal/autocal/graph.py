@@ -1,7 +1,6 @@
 """The whole-graph runner: starts the rig's node executables as `ros2 run` would and ends them."""
 
 import ctypes
-import ctypes.util
 import os
 import pathlib
 import signal
@@ -20,7 +19,8 @@ class GraphError(RuntimeError):
 
 # Linux prctl(2): the signal a process gets when the thread that started it ends.
 _PR_SET_PDEATHSIG = 1
-_LIBC = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+# The process's own symbols (libc's among them): find_library would run ldconfig on every start.
+_LIBC = ctypes.CDLL(None, use_errno=True)
 
 
 def _dies_with(parent_pid):

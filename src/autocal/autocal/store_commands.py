@@ -33,7 +33,7 @@ def add_parsers(sub):
     hist.add_argument("unit", metavar="UNIT")
     add_store_option(hist)
 
-    from autocal_store.export import FORMATS
+    from autocal_store.formats import FORMATS
     exp = sub.add_parser("export", help="the calibration in force at a date in another format")
     exp.add_argument("unit", metavar="UNIT")
     exp.add_argument("--at", metavar="DATE", help="date or time, ISO 8601, UTC unless given (default: now)")

@@ -21,9 +21,8 @@ import yaml
 
 from autocal_core import calibration as calibration_file
 
+from .formats import FORMATS
 from .store import StoreError
-
-FORMATS = ("autocal", "imucal-json", "kalibr", "calconsts")
 G0 = 9.80665
 DEG = math.pi / 180.0
 # Noise figures when the store holds no noise characterisation of the unit: the bridge's covariance

@@ -534,6 +534,9 @@ class Runner:
                 self._table_result(goal, "rotate")   # raises unless the rotation ended well
 
         window = self._collect(run, settings.rate_settle_time + step.time + settings.command_margin, table_failed)
+        # The rate is no longer needed: stop at once (cancel = ST with the configured deceleration). The
+        # window's frames were all received before it, so the stop cannot reach into them.
+        goal.cancel()
         # Every frame of the window measured at the rate, by the table's own states around it (waited for:
         # they may come in after the frames): a window that caught the stop would bias the gyro's scale.
         last = window.stamps[-1]
@@ -543,8 +546,6 @@ class Runner:
             raise Abort(f"the table left its rate during the averaging window of step {step.index}: frames of "
                         f"the window were measured after the rotation ended (does the unit stream at "
                         f"{self.layout.rate_hz:g} Hz as its layout says?)")
-        # The rate is no longer needed: stop at once (cancel = ST with the configured deceleration).
-        goal.cancel()
         pose = planned.window_pose
         if state is not None:
             pose = (state.inner_position + step.speed_ia * settings.rate_settle_time,

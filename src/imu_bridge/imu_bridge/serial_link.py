@@ -8,6 +8,8 @@ import time
 import serial
 
 OPENING, OPEN, LOST, CLOSED = "opening", "open", "lost", "closed"
+# s between looks for a port that does not exist (yet): a device plugged in, a simulator's pty created.
+APPEAR_CHECK_S = 0.02
 
 
 class SerialLink:
@@ -16,7 +18,8 @@ class SerialLink:
     on_open() runs after each successful open (the stream starts anew), on_idle(time) when the line
     stayed silent for idle_s, or for confirm_s when the previous callback returned True (it waits
     to know whether silence follows). A port that fails to open or to read is closed and reopened after
-    a back-off that doubles from min_backoff_s to max_backoff_s; state, last_error and reconnects
+    a back-off that doubles from min_backoff_s to max_backoff_s; a port that does not exist is opened
+    as soon as it appears instead (looked for every APPEAR_CHECK_S). state, last_error and reconnects
     say what happened.
 
     priority 1-99 runs the reading thread under SCHED_FIFO at that priority (Linux; needs CAP_SYS_NICE
@@ -90,6 +93,11 @@ class SerialLink:
                 port = serial.Serial(self.port, self.baud, timeout=self.idle_s)
             except (serial.SerialException, OSError, ValueError) as exc:
                 self._lost(f"cannot open {self.port}: {exc}")
+                if not os.path.exists(self.port):
+                    # Nothing to back off from: the port opens the moment it is there.
+                    while not os.path.exists(self.port) and not self._stop.wait(APPEAR_CHECK_S):
+                        pass
+                    continue
                 self._stop.wait(backoff)
                 backoff = min(2 * backoff, self.max_backoff_s)
                 continue

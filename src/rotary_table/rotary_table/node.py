@@ -111,6 +111,7 @@ class RotaryTableNode(Node):
             "home_mode", "home_timeout", "timeout_margin", "steady_tolerance", "position_tolerance",
             "require_home")})
         self.table = Table(config, self.get_logger())
+        self.table.on_poll = self._publish_state    # a goal's own poll at the end of its motion
         self._runs = {}             # goal id -> Run, from acceptance to execution
         self._senders = {}          # Run -> Senders, while the goal is live
         self._lock = threading.Lock()

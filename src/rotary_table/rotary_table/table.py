@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import threading
 import time
 import traceback
@@ -33,6 +34,8 @@ CLIENT_GONE = -20
 
 # How far from home the outer axis' backstop target stays inside the wrap (deg).
 WRAP_MARGIN = 0.001
+# s after the motion profile's end that a goal polls itself (the controller's trajectory has ended by then).
+EXPECT_MARGIN = 0.01
 
 
 @dataclass(frozen=True)
@@ -129,6 +132,9 @@ class Table:
 
     poll() runs periodically (the node's timer); accept() then execute() run a goal (execute blocks,
     one thread per goal); stop() is the big red button; close() leaves the table standing.
+    A goal that knows when its motion ends (the motion profile's own time) polls once at that moment
+    itself instead of waiting up to a period for the timer's poll; on_poll (set by the node) then
+    publishes what it read, as after every poll.
     """
 
     def __init__(self, config, log):
@@ -162,6 +168,8 @@ class Table:
         self._motion = threading.Lock()
         self._active = None
         self._closing = False
+        self._poll_lock = threading.Lock()   # one poll at a time: the timer's, or a goal's early one
+        self.on_poll = None                  # called after a goal's early poll (the node publishes the state)
 
     # ---- connection and polling -------------------------------------------------------------
 
@@ -188,7 +196,9 @@ class Table:
         except Esp301Error as exc:
             if driver is not None:
                 driver.close()
-            self._next_connect = time.monotonic() + c.reconnect_period
+            # A port that does not exist (yet) is tried again at the next poll: a controller plugged in,
+            # or a simulator's pty created, connects at once; one that exists and fails waits the period.
+            self._next_connect = time.monotonic() + (0.0 if not os.path.exists(c.port) else c.reconnect_period)
             if self._last_error != (exc.code, exc.text):
                 self.log.warning(f"cannot start the controller on {c.port}: {exc}")
             self._last_error = (exc.code, exc.text)
@@ -233,6 +243,10 @@ class Table:
 
     def poll(self):
         """Connects when due, else reads both axes and the error FIFO once; wakes the goals."""
+        with self._poll_lock:
+            self._poll()
+
+    def _poll(self):
         if self._closing:
             return
         with self._cond:
@@ -475,26 +489,33 @@ class Table:
     def _wait_standing(self, run, check=True):
         status = self._status
         fastest = max((abs(s.velocity) for s in status.values()), default=0.0) if status else self.limits.max_speed
-        timeout = profile.stopping_time(fastest, self.limits.decel, self.limits.jerk_or_none) \
-            + self.config.timeout_margin
-        return self._wait(run, lambda st: all(s.done for s in st.values()), timeout, "the axes to stand",
-                          check=check)
+        stopping = profile.stopping_time(fastest, self.limits.decel, self.limits.jerk_or_none)
+        return self._wait(run, lambda st: all(s.done for s in st.values()), stopping + self.config.timeout_margin,
+                          "the axes to stand", check=check, expect=time.monotonic() + stopping + EXPECT_MARGIN)
 
-    def _wait(self, run, until, timeout, what, check=True, since=None):
+    def _wait(self, run, until, timeout, what, check=True, since=None, expect=None):
         """Waits for a poll started after since that satisfies until(status), giving feedback; GoalEnd otherwise.
 
         since must be taken after the command the wait is about has been sent: a poll started before it
-        may read the axes as they were (a move done at its start position).
+        may read the axes as they were (a move done at its start position). expect: when (monotonic) the
+        motion profile says until() holds; the goal polls once then itself, and the timer's polls go on.
         """
         since = time.monotonic() if since is None else since
         deadline = time.monotonic() + timeout
         while True:
+            pause = self.poll_period
+            if expect is not None:
+                pause = min(pause, expect - time.monotonic())
+                if pause <= 0:
+                    if self._status_time < expect:   # no poll has read the axes since the expected moment
+                        self._poll_now()
+                    expect = None                    # (its status is looked at below, without waiting)
             with self._cond:
                 seq, stop0, fault0 = self._status_seq, self._stop_seq, self._fault_seq
                 self._cond.wait_for(lambda: self._status_seq != seq or self._stop_seq != stop0
                                     or self._fault_seq != fault0 or self._closing or run.orphaned is not None
                                     or (check and (run.preempted.is_set() or run.link.cancel_requested())),
-                                    timeout=self.poll_period)
+                                    timeout=max(pause, 0.0))
                 status = self._status
                 fresh = self._status_time > since and self._status_generation == run.generation
             if check:
@@ -510,6 +531,12 @@ class Table:
                 if check:
                     self._halt(run)
                 raise GoalEnd("aborted", TIMED_OUT, f"timed out after {timeout:.1f} s waiting for {what}")
+
+    def _poll_now(self):
+        """One poll from the goal's thread (at the moment its motion should end), published as the timer's."""
+        self.poll()
+        if self.on_poll is not None:
+            self.on_poll()
 
     def _ready(self, run, need_home):
         with self._cond:
@@ -561,8 +588,9 @@ class Table:
         if abs(outer) > 1.0:
             # Unwind the cable first so the home search finds the switch of this turn, not the next.
             run.driver.move_absolute(self.outer, 0.0)
-            self._wait(run, lambda st: st[self.outer].done, self._move_duration(outer, speed) + margin,
-                       "the outer axis to unwind", since=time.monotonic())
+            since, duration = time.monotonic(), self._move_duration(outer, speed)
+            self._wait(run, lambda st: st[self.outer].done, duration + margin, "the outer axis to unwind",
+                       since=since, expect=since + duration + EXPECT_MARGIN)
         run.driver.home(self.axes, self.config.home_mode)
         self._wait(run, lambda st: all(s.done for s in st.values()), self.config.home_timeout,
                    "the home search", since=time.monotonic())
@@ -584,9 +612,11 @@ class Table:
         duration = max(self._move_duration(targets[a] - status[a].position, speed) for a in self.axes)
         self._speed_profile(run, speed)
         run.driver.start_motion(absolute=targets)
+        since = time.monotonic()
         tol = self.config.position_tolerance
         status = self._wait(run, lambda st: all(s.done for s in st.values()),
-                            duration * 1.2 + self.config.timeout_margin, "the move", since=time.monotonic())
+                            duration * 1.2 + self.config.timeout_margin, "the move", since=since,
+                            expect=since + duration + EXPECT_MARGIN)
         misses = [f"axis {a} at {status[a].position:.4f} deg, target {targets[a]:.4f} deg"
                   for a in self.axes if abs(status[a].position - targets[a]) > tol]
         if misses:
@@ -628,7 +658,8 @@ class Table:
                        for a, r in rates.items())
 
         status = self._wait(run, lambda st: time.monotonic() - since >= ramp and steady(st),
-                            ramp + self.config.timeout_margin + 3 * self.poll_period, "steady rates", since=since)
+                            ramp + self.config.timeout_margin + 3 * self.poll_period, "steady rates", since=since,
+                            expect=since + ramp + EXPECT_MARGIN)
         run.steady = True
         # Told at once, not with the next poll's feedback: the sequencer opens its window on it.
         run.link.feedback(status, True)
@@ -640,7 +671,8 @@ class Table:
             return goal.duration > 0 and time.monotonic() - t_steady >= goal.duration
 
         status = self._wait(run, over, math.inf if goal.duration == 0 else goal.duration + 3 * self.poll_period
-                            + self.config.timeout_margin, "the end of the rotation")
+                            + self.config.timeout_margin, "the end of the rotation",
+                            expect=None if goal.duration == 0 else t_steady + goal.duration + EXPECT_MARGIN)
         run.steady = False
         if not steady(status):
             outer = status[self.outer]

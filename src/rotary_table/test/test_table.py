@@ -306,3 +306,66 @@ def test_senders_are_gone_only_after_being_seen():
     late = Senders("", set())
     assert not late.gone(set(), set()) and not late.gone(set(), {b"x"})
     assert late.gone(set(), set())
+
+
+def test_a_goal_polls_itself_when_its_motion_should_end(emulator):
+    """With the timer's polls 5 s apart, a move, a rotation's ramp and the stop after a cancel are each seen
+    within a fraction of a second of their motion profile's end: the goal polls once at that moment itself
+    (waiting for the timer would add up to a period to every step of a procedure)."""
+    table = make_table(emulator, poll_period=5.0, require_home=False)
+    poller = Poller(table, period=5.0)
+    try:
+        wait_for(lambda: table.snapshot().status is not None, 15, message="a first status")
+        limits = table.limits
+        # Right after a timer poll: the next one is 5 s away.
+        seq = table._status_seq
+        wait_for(lambda: table._status_seq != seq, 10, message="a timer poll")
+        start = time.monotonic()
+        outcome = Goal(table, "move_to", inner_angle=30.0, outer_angle=0.0, speed=30.0).result()
+        took = time.monotonic() - start
+        planned = table._move_duration(30.0, 30.0)
+        assert outcome.state == "succeeded", outcome.message
+        assert took < planned + 0.5, f"the move took {took:.2f} s for a {planned:.2f} s profile"
+
+        start = time.monotonic()
+        goal = Goal(table, "rotate", inner_rate=10.0, outer_rate=0.0, duration=0.0)
+        ramp = table_module.profile.ramp_time(0.0, 10.0, limits.accel, limits.jerk_or_none)
+        goal.steady(timeout=ramp + 0.5)
+        steady_after = time.monotonic() - start
+        cancelled = time.monotonic()
+        goal.link.cancelled = True
+        table.wake()
+        outcome = goal.result(timeout=10)
+        stopped_after = time.monotonic() - cancelled
+        stopping = table_module.profile.stopping_time(10.0, limits.decel, limits.jerk_or_none)
+        assert outcome.state == "canceled", outcome.message
+        assert standing(emulator)
+        assert stopped_after < stopping + 0.5, f"the stop was seen {stopped_after:.2f} s after the cancel"
+        print(f"move {took:.3f} s (profile {planned:.3f}); steady {steady_after:.3f} s (ramp {ramp:.3f}); "
+              f"standing {stopped_after:.3f} s after the cancel (profile {stopping:.3f})")
+    finally:
+        table.close()
+        poller.stop()
+
+
+def test_a_controller_port_that_appears_later_connects_at_the_next_poll(tmp_path):
+    """A port missing at start (a simulator still starting, an adapter not plugged in yet) is tried at every
+    poll, not after the reconnect period (5 s here) meant for a controller that exists and does not answer."""
+    from rig_sim.esp301_server import Esp301Emulator
+
+    path = tmp_path / "esp301"
+    table = Table(TableConfig(limits=Limits(), port=str(path), baud=19200, poll_period=POLL, read_timeout=1.0,
+                              reconnect_period=5.0), logging.getLogger("test_table"))
+    poller = Poller(table)
+    emu = Esp301Emulator(link_path=path)
+    try:
+        wait_for(lambda: table.snapshot().last_error[0] != 0, 5, message="a failed first connection")
+        assert not table.snapshot().connected
+        emu.start()
+        appeared = time.monotonic()
+        wait_for(lambda: table.snapshot().connected, 2.0, message="a connection within 2 s of the port appearing")
+        print(f"connected {time.monotonic() - appeared:.3f} s after the port appeared")
+    finally:
+        table.close()
+        poller.stop()
+        emu.stop()
