@@ -77,6 +77,36 @@ def wait_for(predicate, timeout, interval=0.02, message="condition", processes=(
         time.sleep(interval)
 
 
+def wait_until_served(node, client, name, timeout=30.0):
+    """An action server that client (of node, spinning elsewhere) may send a goal to: discovered, and matched
+    with this node's endpoints.
+
+    client.wait_for_server() sees the server's endpoints from this side only; a server that has not yet matched
+    the client's readers sends its answer into the void (a goal accepted that the client never hears of: seen
+    once on a loaded machine). A service client made after `client` asks the server's cancel service about an
+    unknown goal, again each second, until it is answered: a participant's discovery data arrive in order, so
+    by then the server has matched every endpoint this node made before the probe.
+    """
+    import uuid
+    from action_msgs.srv import CancelGoal
+    assert client.wait_for_server(timeout_sec=timeout), f"no {name} action server"
+    probe = node.create_client(CancelGoal, f"{name}/_action/cancel_goal")
+    deadline = time.monotonic() + timeout
+    try:
+        while True:
+            request = CancelGoal.Request()
+            request.goal_info.goal_id.uuid = list(uuid.uuid4().bytes)
+            future = probe.call_async(request)
+            try:
+                return wait_for(future.done, min(1.0, max(deadline - time.monotonic(), 0.0)),
+                                message=f"an answer of {name}")
+            except TimeoutError:
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f"the {name} action server answered nothing in {timeout} s") from None
+    finally:
+        node.destroy_client(probe)
+
+
 class NodeProcess:
     """A node started as its own process (as `ros2 run` would); always ended on close()."""
 

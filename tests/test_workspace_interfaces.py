@@ -6,7 +6,7 @@ import pytest
 from autocal_core.actions import SafeActionClient
 
 from calib_interfaces import action, msg, srv
-from rostest_support import ROOT, wait_for
+from rostest_support import ROOT, wait_for, wait_until_served
 
 ECHO_NODE = ROOT / "tests" / "support" / "echo_node.py"
 
@@ -88,7 +88,7 @@ def test_actions_round_trip(echo, client_node, goal, check):
     action_type = {action.Home.Goal: action.Home, action.MoveTo.Goal: action.MoveTo,
                    action.Rotate.Goal: action.Rotate, action.RunProcedure.Goal: action.RunProcedure}[type(goal)]
     client = SafeActionClient(client_node, action_type, f"echo/{action_type.__name__}")
-    assert client.wait_for_server(timeout_sec=30)
+    wait_until_served(client_node, client, f"echo/{action_type.__name__}")
     feedback = []
     send = client.send_goal_async(goal, feedback_callback=lambda f: feedback.append(f.feedback))
     handle = wait_for(lambda: send.result(), 30, message="goal accepted")
