@@ -535,7 +535,7 @@ class Table:
     def _poll_now(self):
         """One poll from the goal's thread (at the moment its motion should end), published as the timer's."""
         self.poll()
-        if self.on_poll is not None:
+        if self.on_poll is not None and not self._closing:   # closing: the node's publishers may be gone
             self.on_poll()
 
     def _ready(self, run, need_home):
