@@ -77,6 +77,24 @@ def wait_for(predicate, timeout, interval=0.02, message="condition", processes=(
         time.sleep(interval)
 
 
+def call_until_answered(client, request, timeout=30.0, processes=()):
+    """The answer of a service that only reads (GetParameters, say), asked again each second until it comes.
+
+    client.service_is_ready() sees the server from this side only: a server that has not yet matched the
+    new client's reader sends its answer into the void (seen on a loaded machine: no answer in 30 s). Asking
+    a read-only service again changes nothing; a late first answer is as good as the next.
+    """
+    deadline = time.monotonic() + timeout
+    while True:
+        future = client.call_async(request)
+        try:
+            return wait_for(future.done, min(1.0, max(deadline - time.monotonic(), 0.0)),
+                            message="an answer", processes=processes) and future.result()
+        except TimeoutError:
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"no answer of {client.srv_name} in {timeout} s") from None
+
+
 def wait_until_served(node, client, name, timeout=30.0):
     """An action server that client (of node, spinning elsewhere) may send a goal to: discovered, and matched
     with this node's endpoints.

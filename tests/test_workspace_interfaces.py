@@ -6,7 +6,7 @@ import pytest
 from autocal_core.actions import SafeActionClient
 
 from calib_interfaces import action, msg, srv
-from rostest_support import ROOT, wait_for, wait_until_served
+from rostest_support import ROOT, call_until_answered, wait_for, wait_until_served
 
 ECHO_NODE = ROOT / "tests" / "support" / "echo_node.py"
 
@@ -63,8 +63,7 @@ def test_solve_service_round_trip(echo, client_node):
     request = srv.Solve.Request(observation_file="/runs/a/observations.csv", output_file="/runs/a/cal.yaml",
                                 options_yaml="earth_rate: known", unit_name="unit-7", run_id="r1",
                                 procedure_name="six_position", procedure_hash="ab12")
-    future = client.call_async(request)
-    response = wait_for(lambda: future.result(), 30, message="Solve response")
+    response = call_until_answered(client, request, 30)   # the echo only answers: asking again is harmless
     assert response.success
     assert (response.message, response.calibration_file, response.constants_header) == (
         "earth_rate: known", "/runs/a/cal.yaml", "/runs/a/observations.csv")

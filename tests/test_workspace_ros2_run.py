@@ -5,7 +5,7 @@ import yaml
 from rcl_interfaces.srv import GetParameters
 from rclpy.parameter import parameter_value_to_python
 
-from rostest_support import ROOT, executable, wait_for
+from rostest_support import ROOT, call_until_answered, executable, wait_for
 
 # package -> the parameters the test's file sets (values unlike the defaults), for a node named after it.
 PARAMETERS = {
@@ -33,8 +33,7 @@ def test_executable_takes_its_parameter_file(package, tmp_path, node_processes, 
 
     client = probe.create_client(GetParameters, f"/{package}/get_parameters")
     wait_for(lambda: client.service_is_ready(), 60, message=f"/{package}/get_parameters", processes=[proc])
-    future = client.call_async(GetParameters.Request(names=list(values)))
-    response = wait_for(lambda: future.result(), 30, message="parameter values", processes=[proc])
+    response = call_until_answered(client, GetParameters.Request(names=list(values)), 30, processes=[proc])
     got = dict(zip(values, (parameter_value_to_python(v) for v in response.values)))
     assert got == values, proc.output()[-2000:]
     assert proc.alive(), proc.output()[-2000:]
@@ -66,8 +65,7 @@ def test_rig_file_sets_only_parameters_the_node_declares(package, tmp_path, node
     proc = node_processes(package, args)
     client = probe.create_client(GetParameters, f"/{package}/get_parameters")
     wait_for(lambda: client.service_is_ready(), 60, message=f"/{package}/get_parameters", processes=[proc])
-    future = client.call_async(GetParameters.Request(names=list(section)))
-    response = wait_for(lambda: future.result(), 30, message="parameter values", processes=[proc])
+    response = call_until_answered(client, GetParameters.Request(names=list(section)), 30, processes=[proc])
     got = {name: parameter_value_to_python(v) for name, v in zip(section, response.values)}
     undeclared = sorted(name for name, value in got.items() if value is None)
     assert not undeclared, f"{rig_file}: {package}: not parameters of the node: {undeclared}"
@@ -92,8 +90,7 @@ def test_an_old_parameter_name_is_read_for_one_release_with_a_warning(package, t
     proc = node_processes(package, ["--ros-args", "--params-file", params_file])
     client = probe.create_client(GetParameters, f"/{package}/get_parameters")
     wait_for(lambda: client.service_is_ready(), 60, message=f"/{package}/get_parameters", processes=[proc])
-    future = client.call_async(GetParameters.Request(names=[new]))
-    response = wait_for(lambda: future.result(), 30, message="parameter values", processes=[proc])
+    response = call_until_answered(client, GetParameters.Request(names=[new]), 30, processes=[proc])
     assert parameter_value_to_python(response.values[0]) == value
     wait_for(lambda: f"parameter {old} is renamed {new}" in proc.output(), 10, message="the warning",
              processes=[proc])
