@@ -88,8 +88,9 @@ def call_until_answered(client, request, timeout=30.0, processes=()):
     while True:
         future = client.call_async(request)
         try:
-            return wait_for(future.done, min(1.0, max(deadline - time.monotonic(), 0.0)),
-                            message="an answer", processes=processes) and future.result()
+            wait_for(future.done, min(1.0, max(deadline - time.monotonic(), 0.0)), message="an answer",
+                     processes=processes)
+            return future.result()
         except TimeoutError:
             if time.monotonic() > deadline:
                 raise TimeoutError(f"no answer of {client.srv_name} in {timeout} s") from None
@@ -102,25 +103,17 @@ def wait_until_served(node, client, name, timeout=30.0):
     client.wait_for_server() sees the server's endpoints from this side only; a server that has not yet matched
     the client's readers sends its answer into the void (a goal accepted that the client never hears of: seen
     once on a loaded machine). A service client made after `client` asks the server's cancel service about an
-    unknown goal, again each second, until it is answered: a participant's discovery data arrive in order, so
-    by then the server has matched every endpoint this node made before the probe.
+    unknown goal until it is answered (call_until_answered): a participant's discovery data arrive in order,
+    so by then the server has matched every endpoint this node made before the probe.
     """
     import uuid
     from action_msgs.srv import CancelGoal
     assert client.wait_for_server(timeout_sec=timeout), f"no {name} action server"
     probe = node.create_client(CancelGoal, f"{name}/_action/cancel_goal")
-    deadline = time.monotonic() + timeout
+    request = CancelGoal.Request()
+    request.goal_info.goal_id.uuid = list(uuid.uuid4().bytes)
     try:
-        while True:
-            request = CancelGoal.Request()
-            request.goal_info.goal_id.uuid = list(uuid.uuid4().bytes)
-            future = probe.call_async(request)
-            try:
-                return wait_for(future.done, min(1.0, max(deadline - time.monotonic(), 0.0)),
-                                message=f"an answer of {name}")
-            except TimeoutError:
-                if time.monotonic() > deadline:
-                    raise TimeoutError(f"the {name} action server answered nothing in {timeout} s") from None
+        call_until_answered(probe, request, timeout)
     finally:
         node.destroy_client(probe)
 
