@@ -12,12 +12,14 @@ import pytest
 import serial
 import yaml
 from hypothesis import given, settings, strategies as st
+from scipy import signal
 from scipy.signal import butter
 
 from autocal_core import kinematics
 from autocal_core.layout import load_layout
 from rostest_support import wait_for
 from rig_sim.error_model import ErrorModelError, build_error_model, load_error_model
+from rig_sim import iir
 from rig_sim.firmware import FirmwareChain, butterworth2
 from rig_sim.physics import TablePhysics
 from rig_sim.rig import RigOptions, SimulatedRig
@@ -127,6 +129,33 @@ def test_butterworth_of_the_spec_equals_scipy_and_the_chain_averages():
     chain = FirmwareChain(200.0, 500.0, 10)
     ramp = chain.process(np.arange(40.0)[:, None])
     assert ramp.shape == (4, 1) and np.all(np.diff(ramp[:, 0]) > 9)
+
+
+@pytest.mark.parametrize("b, a", [butterworth2(5.0, 500.0), ([1.0], [1.0, -0.93]), ([0.2, 0.3], [1.0, -0.5, 0.06])])
+def test_the_simulators_filter_is_scipys_in_short_and_long_blocks(b, a):
+    # The stream filters one frame's samples at a time by its own loop, a long block goes to scipy: in any
+    # cut, the output and the state carried on are scipy's over the whole signal.
+    rng = np.random.default_rng(3)
+    x = rng.standard_normal((2000, 3))
+    zi = signal.lfilter_zi(b, a)[:, None] * x[0][None, :]
+    np.testing.assert_allclose(iir.lfilter_zi(b, a), signal.lfilter_zi(b, a), rtol=1e-12, atol=1e-15)
+    whole, _ = signal.lfilter(b, a, x, axis=0, zi=zi)
+    pieces, state = [], zi
+    for first, last in ((0, 10), (10, 11), (11, 11 + iir.SHORT), (11 + iir.SHORT, 1500), (1500, 2000)):
+        y, state = iir.lfilter(b, a, x[first:last], zi=state)
+        pieces.append(y)
+    np.testing.assert_allclose(np.vstack(pieces), whole, rtol=1e-10, atol=1e-12)
+
+
+def test_the_running_simulator_does_not_import_scipy_signal():
+    # Its import (0.6-0.8 s of CPU) would again delay the simulator's ports at every calibration's start.
+    import subprocess
+    import sys
+    code = ("import sys, numpy as np; import rig_sim.node; from rig_sim.firmware import FirmwareChain; "
+            "FirmwareChain(5.0, 500.0, 10).process(np.ones((10, 4))); print('scipy.signal' in sys.modules)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "False"
 
 
 # -- error model --------------------------------------------------------------------------------

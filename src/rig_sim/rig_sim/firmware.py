@@ -3,7 +3,8 @@
 import math
 
 import numpy as np
-from scipy.signal import lfilter, lfilter_zi
+
+from rig_sim.iir import lfilter, lfilter_zi
 
 
 def butterworth2(cutoff_hz, rate_hz):
@@ -33,6 +34,6 @@ class FirmwareChain:
         samples = np.asarray(samples, dtype=float)
         if self._state is None:
             self.reset(samples[0])
-        filtered, self._state = lfilter(self.b, self.a, samples, axis=0, zi=self._state)
+        filtered, self._state = lfilter(self.b, self.a, samples, zi=self._state)
         frames = filtered.shape[0] // self.decimation
         return filtered[:frames * self.decimation].reshape(frames, self.decimation, -1).mean(axis=1)

@@ -7,7 +7,8 @@ processes start from their steady state (a stationary noise, no start-up drift).
 """
 
 import numpy as np
-from scipy.signal import lfilter
+
+from rig_sim.iir import lfilter
 
 FLICKER = 0.664              # sqrt(2 ln 2 / pi): the ADEV floor of flicker noise per unit of B
 PER_DECADE = 2               # correlation times per decade of the band
@@ -55,7 +56,7 @@ class FlickerBank:
         out = np.zeros((n, len(self.b)))
         for i, phi in enumerate(self.phi):
             w = self.rng.standard_normal((n, len(self.b))) * self.sigmas[i] * np.sqrt(1 - phi * phi)
-            y, _ = lfilter([1.0], [1.0, -phi], w, axis=0, zi=(phi * self.state[i])[None, :])
+            y, _ = lfilter([1.0], [1.0, -phi], w, zi=(phi * self.state[i])[None, :])
             self.state[i] = y[-1]
             out += y
         return out

@@ -19,11 +19,11 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 import yaml
-from scipy.signal import lfilter
 
 from autocal_core.crc import seal_rows
 from autocal_core.layout import SYNC
 from rig_sim.firmware import FirmwareChain
+from rig_sim.iir import lfilter
 from rig_sim.physics import TablePhysics
 from rig_sim.pty_link import PtyEmulator
 
@@ -170,7 +170,7 @@ class SensorUnit:
             if ch.instability > 0:
                 phi = np.exp(-dt / ch.tau)
                 w = self.rng.standard_normal((n, len(ch.fields))) * ch.instability * np.sqrt(1 - phi * phi)
-                drift, _ = lfilter([1.0], [1.0, -phi], w, axis=0, zi=(phi * ch.gm_state)[None, :])
+                drift, _ = lfilter([1.0], [1.0, -phi], w, zi=(phi * ch.gm_state)[None, :])
                 ch.gm_state = drift[-1]
                 y += drift
             if np.any(ch.flicker > 0):
