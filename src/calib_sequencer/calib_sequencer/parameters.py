@@ -1,6 +1,7 @@
 """The sequencer's parameters, and those of every node of the rig read through their parameter services."""
 
 import concurrent.futures
+import itertools
 import threading
 import time
 
@@ -59,24 +60,27 @@ def timing_value(node, name):
     return node.get_parameter(f"{name}_s").value
 
 
-CALL_ATTEMPT_S = 1.0   # s a parameter service's answer may take before the request is sent again
+CALL_ATTEMPTS_S = (0.2, 0.4, 0.8)   # s before a request is sent again; then every last one of them
 
 
-def call(client, request, timeout, closing=lambda: False, attempt=CALL_ATTEMPT_S):
+def call(client, request, timeout, closing=lambda: False, attempts=CALL_ATTEMPTS_S):
     """A service call from a run's thread; None when the service is absent or silent (or the node closes).
 
-    Asked again every `attempt` s: a server that has not matched a new client's response reader yet drops
-    its answer ("failed to send response"), seen with nodes started a moment before the run's first call.
+    Asked again after 0.2, 0.4, 0.8 s, then every 0.8 s: a server that has not matched a new client's response
+    reader yet drops its answer ("failed to send response"), seen with nodes started a moment before the
+    run's first call. The first answer to any of the requests is taken (a slow one is as good as the next).
     """
     deadline = time.monotonic() + timeout
     if not client.wait_for_service(timeout_sec=timeout):
         return None
-    while True:
+    done = threading.Event()
+    futures = []
+    for attempt in itertools.chain(attempts, itertools.repeat(attempts[-1])):
         future = client.call_async(request)
-        done = threading.Event()
         future.add_done_callback(lambda _: done.set())
+        futures.append(future)
         if wait_event(done, max(0.0, min(attempt, deadline - time.monotonic())), closing):
-            return future.result()
+            return next(f for f in futures if f.done()).result()
         if closing() or time.monotonic() >= deadline:
             return None
 
