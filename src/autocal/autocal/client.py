@@ -1,6 +1,7 @@
 """A small rclpy client of the rig's graph: the table's and the sequencer's actions, state, frames."""
 
 import os
+import sys
 import threading
 import time
 
@@ -18,6 +19,8 @@ from calib_interfaces.msg import RawFrame, TableState
 
 # How long a goal's answer may lag behind its first feedback before the answer counts as lost, s.
 GOAL_ANSWER_GRACE_S = 3.0
+# How long the client's node and DDS participant may take to end, s (close()).
+CLOSE_TIMEOUT_S = 5.0
 
 
 class ClientError(RuntimeError):
@@ -32,6 +35,7 @@ class RigClient:
         # ended may stay in the graph until its participant's lease runs out (0.7 s); the next command of the
         # same name would then be taken for it leaving (AB in the middle of its move).
         name = name or f"autocal_cli_{os.getpid()}"
+        self._closed = None
         self.context = Context()
         rclpy.init(context=self.context, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
         # No parameter services: nothing of this client belongs in the run's recorded parameters.
@@ -132,8 +136,29 @@ class RigClient:
             time.sleep(0.01)
         return future.result() if future.done() else None
 
-    def close(self):
-        self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
-        self._thread.join(2.0)
+    def close(self, timeout=CLOSE_TIMEOUT_S):
+        """Ends the node and its DDS participant; True when that finished within `timeout` s.
+
+        The teardown runs in a thread of its own: Fast DDS 2.14 can deadlock inside it (a remote
+        participant's endpoints removed by its receive thread while its event thread checks that
+        participant's liveliness; seen once as a command that never exited after a run). A command then
+        goes on and exits without it (os._exit in the entry point); the graph's nodes are not affected.
+        """
+        if self._closed is not None:
+            return self._closed.wait(0)
+        self._closed = threading.Event()
+
+        def teardown():
+            try:
+                self.executor.shutdown(timeout_sec=1.0)
+                self.node.destroy_node()
+                rclpy.try_shutdown(context=self.context)
+                self._thread.join(2.0)
+            finally:
+                self._closed.set()
+        threading.Thread(target=teardown, name="rig-client-close", daemon=True).start()
+        if self._closed.wait(timeout):
+            return True
+        print(f"autocal: the ROS client's shutdown did not end within {timeout:g} s; left to the exit",
+              file=sys.stderr)
+        return False

@@ -316,7 +316,11 @@ def run_procedure(args, procedure, plan, params_file, params, layout, out, unit,
         finally:
             progress.finish()
         handle = None
-        # The run is over and the table stands: the nodes shut down while the report is made (stop() waits).
+        # The run is over and the table stands. This command's participant leaves the graph first: its DDS
+        # then never handles the nodes' endpoints going away (where Fast DDS 2.14 can deadlock, RigClient.close).
+        client.close()
+        client = None
+        # The nodes shut down while the report is made (stop() waits).
         rig_.graph.interrupt()
         code = report(result, rig_)
     except KeyboardInterrupt:
