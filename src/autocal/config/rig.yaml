@@ -48,7 +48,7 @@ calib_sequencer:
     output_root: runs          # run directories <time>-<unit>/ go here
     layout_file: ""
     settle_time_s: 0.5           # s at rest before a STATIC window
-    rate_settle_time_s: 0.2      # s at a steady rate before a ROTATE window
+    rate_settle_time_s: 0.3      # s at a steady rate before a ROTATE window (the 5 Hz filter: docs/sensor-unit.md)
     stream_timeout_s: 1.0        # s without a frame: the sensor stream is lost, the run aborts
     # The limits a procedure is validated against when the table node's cannot be read.
     table:

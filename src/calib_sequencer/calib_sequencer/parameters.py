@@ -23,7 +23,7 @@ PARAMS = (
     Param("layout_file", "", "the sensor unit's layout file; empty: autocal_core's layouts/scc4.yaml"),
     Param("settle_time_s", 0.5, "at rest after a move before a STATIC/REMOVE_OFFSET window, s", (0.0, 60.0),
           old="settle_time"),
-    Param("rate_settle_time_s", 0.2, "after a steady rate before a ROTATE window, s", (0.0, 60.0),
+    Param("rate_settle_time_s", 0.3, "after a steady rate before a ROTATE window, s", (0.0, 60.0),
           old="rate_settle_time"),
     Param("stop_latency_s", 1.0, "a rotation is held past its window (the table stops itself then), s", (0.0, 10.0),
           old="stop_latency"),

@@ -15,7 +15,7 @@ class Timing:
     """The sequencer's own waits: part of the physical minimum, configured, never idle time."""
 
     settle_time: float = 0.5         # s at rest after a move before a STATIC/REMOVE_OFFSET window
-    rate_settle_time: float = 0.2    # s after the table reports a steady rate before a ROTATE window
+    rate_settle_time: float = 0.3    # s after the table reports a steady rate before a ROTATE window
     stop_latency: float = 1.0        # s a rotation is held past its window before the table stops itself
     home_search_time: float = 0.3    # s the controller's home search spends at home after driving there
     table_rotate_slack: float = 0.5  # s rotary_table adds to a rotation's hold in its own wrap check (3 polls + 0.2)

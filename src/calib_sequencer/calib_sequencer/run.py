@@ -127,7 +127,7 @@ class Report(Protocol):
 class Settings:
     """The sequencer's parameters a run uses (s, and deg/s for the rate tolerance)."""
 
-    rate_settle_time: float = 0.2
+    rate_settle_time: float = 0.3
     stop_latency: float = 1.0
     stream_timeout: float = 1.0
     command_margin: float = 20.0

@@ -9,7 +9,7 @@ calib_sequencer:
     # Seconds at rest after a move before a STATIC or REMOVE_OFFSET window opens.
     settle_time_s: 0.5
     # Seconds after the table reports a steady rate before a ROTATE window opens (sensor filter delay).
-    rate_settle_time_s: 0.2
+    rate_settle_time_s: 0.3
     # Seconds a rotation is held past its window's planned end: the table stops itself then if the sequencer has
     # not stopped it already (it does, at once, when the window is complete); the cable-wrap check counts it.
     stop_latency_s: 1.0
