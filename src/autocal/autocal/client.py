@@ -141,8 +141,8 @@ class RigClient:
 
         The teardown runs in a thread of its own: Fast DDS 2.14 can deadlock inside it (a remote
         participant's endpoints removed by its receive thread while its event thread checks that
-        participant's liveliness; seen once as a command that never exited after a run). A command then
-        goes on and exits without it (os._exit in the entry point); the graph's nodes are not affected.
+        participant's liveliness: eProsima/Fast-DDS issue 6502, open; seen once as a command that never
+        exited after a run). A command then goes on and exits without it (os._exit in the entry point).
         """
         if self._closed is not None:
             return self._closed.wait(0)
