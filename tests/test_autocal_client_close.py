@@ -22,9 +22,9 @@ def test_close_returns_within_its_time_out_when_the_teardown_blocks():
     client.context.on_shutdown(hook.run)     # rclpy keeps a weak reference to a bound method: `hook` holds it
     try:
         start = time.monotonic()
-        assert client.close(timeout=0.5) is False
+        assert client.close(timeout=0) is False        # the teardown starts; the command goes on at once
+        assert client.close(timeout=0.5) is False      # waited for, not started again
         assert time.monotonic() - start < 5.0
-        assert client.close(timeout=0.5) is False      # a second close neither blocks nor tears down again
     finally:
         hook.release.set()
     assert client._closed.wait(10), "the teardown ends once its hook returns"

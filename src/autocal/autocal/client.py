@@ -137,7 +137,8 @@ class RigClient:
         return future.result() if future.done() else None
 
     def close(self, timeout=CLOSE_TIMEOUT_S):
-        """Ends the node and its DDS participant; True when that finished within `timeout` s.
+        """Ends the node and its DDS participant; True when that finished within `timeout` s (0: starts it and
+        returns; a later close() waits for it).
 
         The teardown runs in a thread of its own: Fast DDS 2.14 can deadlock inside it (a remote
         participant's endpoints removed by its receive thread while its event thread checks that
@@ -145,7 +146,7 @@ class RigClient:
         exited after a run). A command then goes on and exits without it (os._exit in the entry point).
         """
         if self._closed is not None:
-            return self._closed.wait(0)
+            return self._wait_closed(timeout)
         self._closed = threading.Event()
 
         def teardown():
@@ -157,8 +158,12 @@ class RigClient:
             finally:
                 self._closed.set()
         threading.Thread(target=teardown, name="rig-client-close", daemon=True).start()
+        return self._wait_closed(timeout)
+
+    def _wait_closed(self, timeout):
         if self._closed.wait(timeout):
             return True
-        print(f"autocal: the ROS client's shutdown did not end within {timeout:g} s; left to the exit",
-              file=sys.stderr)
+        if timeout > 0:
+            print(f"autocal: the ROS client's shutdown did not end within {timeout:g} s; left to the exit",
+                  file=sys.stderr)
         return False

@@ -291,7 +291,7 @@ def run_procedure(args, procedure, plan, params_file, params, layout, out, unit,
           f"(ROS_DOMAIN_ID {rig_.env['ROS_DOMAIN_ID']}, node logs in {rig_.graph.log_dir})", flush=True)
     from autocal.client import ClientError, RigClient
     from calib_interfaces.action import RunProcedure
-    client = None
+    client = closing = None
     handle = None
     result = None
     try:
@@ -316,10 +316,11 @@ def run_procedure(args, procedure, plan, params_file, params, layout, out, unit,
         finally:
             progress.finish()
         handle = None
-        # The run is over and the table stands. This command's participant leaves the graph first: its DDS
-        # then never handles the nodes' endpoints going away (where Fast DDS 2.14 can deadlock, RigClient.close).
-        client.close()
-        client = None
+        # The run is over and the table stands. This command's participant leaves the graph first (its teardown
+        # takes milliseconds; waited for below): its DDS then does not handle the nodes' endpoints going away,
+        # where Fast DDS 2.14 can deadlock (RigClient.close).
+        client.close(timeout=0)
+        closing, client = client, None
         # The nodes shut down while the report is made (stop() waits).
         rig_.graph.interrupt()
         code = report(result, rig_)
@@ -328,8 +329,9 @@ def run_procedure(args, procedure, plan, params_file, params, layout, out, unit,
             _interrupt(client, handle)
         raise
     finally:
-        if client is not None:
-            client.close()
+        for each in (client, closing):
+            if each is not None:
+                each.close()
         rig_.stop()
         _keep_with_run(result, rig_, work)
     return result, code
