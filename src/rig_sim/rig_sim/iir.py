@@ -19,9 +19,9 @@ def lfilter(b, a, x, zi):
         from scipy.signal import lfilter as scipy_lfilter
         return scipy_lfilter(b, a, x, axis=0, zi=zi)
     order = max(len(a), len(b)) - 1
-    b = np.pad(np.asarray(b, dtype=float), (0, order + 1 - len(b)))
-    a = np.pad(np.asarray(a, dtype=float), (0, order + 1 - len(a)))
-    z = np.array(zi, dtype=float).reshape(order, *x.shape[1:])
+    b = [float(v) for v in b] + [0.0] * (order + 1 - len(b))     # plain floats: a few us less per sample
+    a = [float(v) for v in a] + [0.0] * (order + 1 - len(a))
+    z = list(np.array(zi, dtype=float).reshape(order, *x.shape[1:]))
     y = np.empty_like(x)
     for k, xk in enumerate(x):
         yk = b[0] * xk + z[0]
@@ -29,7 +29,7 @@ def lfilter(b, a, x, zi):
             z[i] = b[i + 1] * xk - a[i + 1] * yk + z[i + 1]
         z[order - 1] = b[order] * xk - a[order] * yk
         y[k] = yk
-    return y, z
+    return y, np.array(z)
 
 
 def lfilter_zi(b, a):
