@@ -15,6 +15,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 
+from autocal_core import teardown
 from autocal_core.layout import LayoutError, default_layout_file, load_layout
 from calib_sequencer import parameters
 from calib_sequencer import plan as plan_module
@@ -268,6 +269,9 @@ def _spin_io(executor):
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        if rclpy.ok():
+            raise   # a real failure; else a signal shut the context down between two of the executor's waits
 
 
 def main(args=None):
@@ -283,14 +287,20 @@ def main(args=None):
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        if rclpy.ok():
+            raise   # a real failure; else a signal shut the context down between two of the executor's waits
     finally:
-        node.shutdown()
-        executor.shutdown(timeout_sec=5.0)
-        io_executor.shutdown(timeout_sec=2.0)
-        io_thread.join(2.0)
-        for each in (node.io, node):
-            try:
-                each.destroy_node()
-            except Exception as error:  # noqa: BLE001 - at exit, after the context is gone: report, do not fail
-                print(f"calib_sequencer: while destroying a node: {error!r}", file=sys.stderr)
-        rclpy.try_shutdown()
+        node.shutdown()     # the bag is closed first
+
+        def ros_teardown():
+            executor.shutdown(timeout_sec=5.0)
+            io_executor.shutdown(timeout_sec=2.0)
+            io_thread.join(2.0)
+            for each in (node.io, node):
+                try:
+                    each.destroy_node()
+                except Exception as error:  # noqa: BLE001 - at exit, after the context is gone: report, do not fail
+                    print(f"calib_sequencer: while destroying a node: {error!r}", file=sys.stderr)
+            rclpy.try_shutdown()
+        teardown.bounded(ros_teardown, "calib_sequencer", timeout=10.0)

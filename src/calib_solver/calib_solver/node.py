@@ -9,6 +9,7 @@ from rclpy.node import Node
 from calib_interfaces.msg import ResidualSummary
 from calib_interfaces.srv import Solve
 
+from autocal_core import teardown
 from autocal_core.calibration import CalibrationError
 from autocal_core.params import Param, declare
 
@@ -96,6 +97,8 @@ def main(args=None):
         rclpy.spin(node)
     except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
         pass
+    except Exception:
+        if rclpy.ok():
+            raise   # a real failure; else a signal shut the context down between two of the executor's waits
     finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+        teardown.bounded(lambda: (node.destroy_node(), rclpy.try_shutdown()), "calib_solver")

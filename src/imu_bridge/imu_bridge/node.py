@@ -18,6 +18,7 @@ from rcl_interfaces.msg import SetParametersResult
 from sensor_msgs.msg import Imu, Temperature
 from std_srvs.srv import Trigger
 
+from autocal_core import teardown
 from autocal_core.layout import LayoutError, default_layout_file, load_layout
 from autocal_core.params import Param, declare
 from imu_bridge.corrections import CalibrationError, CalibrationMismatch, load_corrections, store_corrections
@@ -488,6 +489,9 @@ def main(args=None):
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        if rclpy.ok():
+            raise   # a real failure; else a signal shut the context down between two of the executor's waits
     finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+        node.link.stop()    # the port is closed first
+        teardown.bounded(lambda: (node.destroy_node(), rclpy.try_shutdown()), "imu_bridge")

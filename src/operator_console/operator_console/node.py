@@ -8,7 +8,7 @@ import time
 import rclpy
 from action_msgs.msg import GoalStatus
 from ament_index_python.packages import get_package_share_directory
-from autocal_core import params
+from autocal_core import params, teardown
 from autocal_core.layout import LayoutError, default_layout_file, load_layout
 from autocal_core.params import Param
 from calib_interfaces.action import Home, MoveTo, Rotate, RunProcedure
@@ -442,6 +442,8 @@ def main(args=None):
         executor.spin()
     except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
         pass
+    except Exception:
+        if rclpy.ok():
+            raise   # a real failure; else a signal shut the context down between two of the executor's waits
     finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+        teardown.bounded(lambda: (node.destroy_node(), rclpy.try_shutdown()), "operator_console")

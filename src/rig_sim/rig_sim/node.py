@@ -10,6 +10,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from autocal_core import teardown
 from autocal_core.layout import default_layout_file
 from autocal_core.params import Param, declare
 from rig_sim.esp301 import Esp301Config
@@ -173,6 +174,5 @@ def main(args=None):
             raise  # a real failure; a signal during start-up only leaves an invalid context behind
     finally:
         if node is not None:
-            node.shutdown()
-            node.destroy_node()
-        rclpy.try_shutdown()
+            node.shutdown()     # the links and ptys are removed first
+        teardown.bounded(lambda: (node is not None and node.destroy_node(), rclpy.try_shutdown()), "rig_sim")

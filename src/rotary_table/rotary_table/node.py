@@ -18,6 +18,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from autocal_core import teardown
 from autocal_core.params import Param, declare
 from rotary_table.limits import ABSOLUTE_BOUNDS, PARAMETER_OF, Limits, LimitsConfigError
 from rotary_table.senders import Senders
@@ -286,12 +287,19 @@ def main(args=None):
         # Bad configuration: one clear line naming the parameter and what is allowed, no traceback.
         print(f"rotary_table: bad parameters: {exc}", flush=True)
         raise SystemExit(2) from None
+    except Exception:
+        if rclpy.ok():
+            raise   # a real failure; else a signal shut the context down between two of the executor's waits
     finally:
         if node is not None:
-            node.close()
-            executor.shutdown(timeout_sec=2.0)
-            node.destroy_node()
-        rclpy.try_shutdown()
+            node.close()    # AB or ST, the port closed: first
+
+        def ros_teardown():
+            if node is not None:
+                executor.shutdown(timeout_sec=2.0)
+                node.destroy_node()
+            rclpy.try_shutdown()
+        teardown.bounded(ros_teardown, "rotary_table")
 
 
 if __name__ == "__main__":

@@ -1,0 +1,37 @@
+"""A node's ROS teardown (executors, nodes, the context) bounded in time, so the process always exits.
+
+Fast DDS 2.14 can deadlock in a participant whose peers leave (eProsima/Fast-DDS issue 6502, open: its
+receive thread removes a leaving peer's writer under the discovery mutex and waits for the event thread,
+which waits for that mutex in a liveliness check); destroying a publisher or shutting the context down then
+waits for ever. Seen once in the autocal command at a run's end. A node calls this last, after what it owns
+(the bag, the table, the port) is closed: when the teardown does not end in time, the process leaves
+without it (os._exit), saying so on stderr.
+"""
+
+import os
+import sys
+import threading
+
+TIMEOUT_S = 5.0
+
+
+def bounded(teardown, name, timeout=TIMEOUT_S):
+    """Runs teardown() in a thread; its exception is raised here; past `timeout` s the process exits (code 0)."""
+    done = threading.Event()
+    failure = []
+
+    def run():
+        try:
+            teardown()
+        except BaseException as error:  # noqa: BLE001 - handed to the caller's thread
+            failure.append(error)
+        finally:
+            done.set()
+    threading.Thread(target=run, name="ros-teardown", daemon=True).start()
+    if not done.wait(timeout):
+        print(f"{name}: the ROS teardown did not end within {timeout:g} s; exiting without it", file=sys.stderr,
+              flush=True)
+        sys.stdout.flush()
+        os._exit(0)
+    if failure:
+        raise failure[0]
