@@ -1,4 +1,4 @@
-"""A node's ROS teardown (executors, nodes, the context) bounded in time, so the process always exits.
+"""How a node ends: its spin until a stop, then its ROS teardown (executors, nodes, context) bounded in time.
 
 Fast DDS 2.14 can deadlock in a participant whose peers leave (eProsima/Fast-DDS issue 6502, open: its
 receive thread removes a leaving peer's writer under the discovery mutex and waits for the event thread,
@@ -35,3 +35,34 @@ def bounded(teardown, name, timeout=TIMEOUT_S):
         os._exit(0)
     if failure:
         raise failure[0]
+
+
+def spin(run):
+    """run() (an executor's spin) until a stop: Ctrl-C, SIGTERM, or the context shut down under it by a signal
+    between two of the executor's waits (an RCLError then, not ExternalShutdownException). A real failure raises."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    try:
+        run()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception:
+        if rclpy.ok():
+            raise
+
+
+def finish(name, nodes=(), executors=(), executor_timeout=2.0, timeout=TIMEOUT_S):
+    """The node's ROS teardown through bounded(): executors shut down, nodes destroyed (an error reported, not
+    raised: at exit, after the context is gone), the default context shut down."""
+    import rclpy
+
+    def run():
+        for executor in executors:
+            executor.shutdown(timeout_sec=executor_timeout)
+        for node in nodes:
+            try:
+                node.destroy_node()
+            except Exception as error:  # noqa: BLE001 - reported, the process ends anyway
+                print(f"{name}: while destroying a node: {error!r}", file=sys.stderr)
+        rclpy.try_shutdown()
+    bounded(run, name, timeout)

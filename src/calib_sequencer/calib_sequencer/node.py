@@ -1,6 +1,5 @@
 """The calib_sequencer node: runs a procedure as the calibration/run_procedure action, recording every run to MCAP."""
 
-import sys
 import threading
 
 import rclpy
@@ -10,7 +9,7 @@ from calib_interfaces.srv import Solve
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
+from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
@@ -264,16 +263,6 @@ class Sequencer(Node):
             self._busy.release()
 
 
-def _spin_io(executor):
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        if rclpy.ok():
-            raise   # a real failure; else a signal shut the context down between two of the executor's waits
-
-
 def main(args=None):
     rclpy.init(args=args)
     node = Sequencer()
@@ -281,26 +270,10 @@ def main(args=None):
     executor.add_node(node)
     io_executor = SingleThreadedExecutor()
     io_executor.add_node(node.io)
-    io_thread = threading.Thread(target=_spin_io, args=(io_executor,), daemon=True)
-    io_thread.start()
+    threading.Thread(target=teardown.spin, args=(io_executor.spin,), daemon=True).start()
     try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        if rclpy.ok():
-            raise   # a real failure; else a signal shut the context down between two of the executor's waits
+        teardown.spin(executor.spin)
     finally:
         node.shutdown()     # the bag is closed first
-
-        def ros_teardown():
-            executor.shutdown(timeout_sec=5.0)
-            io_executor.shutdown(timeout_sec=2.0)
-            io_thread.join(2.0)
-            for each in (node.io, node):
-                try:
-                    each.destroy_node()
-                except Exception as error:  # noqa: BLE001 - at exit, after the context is gone: report, do not fail
-                    print(f"calib_sequencer: while destroying a node: {error!r}", file=sys.stderr)
-            rclpy.try_shutdown()
-        teardown.bounded(ros_teardown, "calib_sequencer", timeout=10.0)
+        teardown.finish("calib_sequencer", (node.io, node), (executor, io_executor), executor_timeout=4.0,
+                        timeout=10.0)

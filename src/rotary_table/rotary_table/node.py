@@ -280,26 +280,17 @@ def main(args=None):
     try:
         node = RotaryTableNode()
         executor.add_node(node)
-        executor.spin()
+        teardown.spin(executor.spin)
     except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        pass    # a signal during the start-up
     except (LimitsConfigError, ParameterException, ValueError) as exc:
         # Bad configuration: one clear line naming the parameter and what is allowed, no traceback.
         print(f"rotary_table: bad parameters: {exc}", flush=True)
         raise SystemExit(2) from None
-    except Exception:
-        if rclpy.ok():
-            raise   # a real failure; else a signal shut the context down between two of the executor's waits
     finally:
         if node is not None:
             node.close()    # AB or ST, the port closed: first
-
-        def ros_teardown():
-            if node is not None:
-                executor.shutdown(timeout_sec=2.0)
-                node.destroy_node()
-            rclpy.try_shutdown()
-        teardown.bounded(ros_teardown, "rotary_table")
+        teardown.finish("rotary_table", [node] if node is not None else [], [executor] if node is not None else [])
 
 
 if __name__ == "__main__":
