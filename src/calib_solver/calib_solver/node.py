@@ -94,11 +94,6 @@ def main(args=None):
         rclpy.try_shutdown()
         raise SystemExit(2) from None
     try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    except Exception:
-        if rclpy.ok():
-            raise   # a real failure; else a signal shut the context down between two of the executor's waits
+        teardown.spin(lambda: rclpy.spin(node))
     finally:
-        teardown.bounded(lambda: (node.destroy_node(), rclpy.try_shutdown()), "calib_solver")
+        teardown.finish("calib_solver", [node])

@@ -11,7 +11,6 @@ import rclpy
 from calib_interfaces.msg import RawFrame
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rcl_interfaces.msg import SetParametersResult
@@ -486,12 +485,7 @@ def main(args=None):
         rclpy.try_shutdown()
         raise SystemExit(2) from None
     try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        if rclpy.ok():
-            raise   # a real failure; else a signal shut the context down between two of the executor's waits
+        teardown.spin(lambda: rclpy.spin(node))
     finally:
         node.link.stop()    # the port is closed first
-        teardown.bounded(lambda: (node.destroy_node(), rclpy.try_shutdown()), "imu_bridge")
+        teardown.finish("imu_bridge", [node])

@@ -439,11 +439,6 @@ def main(args=None):
     executor = rclpy.executors.SingleThreadedExecutor()
     executor.add_node(node)
     try:
-        executor.spin()
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    except Exception:
-        if rclpy.ok():
-            raise   # a real failure; else a signal shut the context down between two of the executor's waits
+        teardown.spin(executor.spin)
     finally:
-        teardown.bounded(lambda: (node.destroy_node(), rclpy.try_shutdown()), "operator_console")
+        teardown.finish("operator_console", [node])
