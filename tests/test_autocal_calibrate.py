@@ -119,9 +119,37 @@ def test_a_run_aborted_after_its_solve_began_keeps_its_recording_but_no_calibrat
     wait_for(lambda: solver_log.exists() and "solved " in solver_log.read_text(errors="replace"), 300,
              message="the early solve", interval=0.2)
     assert any(line.startswith(f"step {len(procedure['steps'])}/") for line in cmd.lines), cmd.text
+    # The command began the certificate on the staged calibration (the run has not succeeded yet).
+    run = next((tmp_path / "runs").iterdir())
+    wait_for(lambda: (run / ".certificate" / "certificate.pdf").exists(), 60,
+             message="the certificate begun during the closing steps", interval=0.1)
     os.kill(cmd.process.pid, signal.SIGINT)
     assert cmd.wait(60) == 130, cmd.text
-    run = next((tmp_path / "runs").iterdir())
     assert (run / "observations.csv").is_file() and list((run / "bag").glob("*.mcap"))
-    for name in ("calibration.yaml", "calConsts.h", "calConsts.c", "report.html", ".solve"):
+    for name in ("calibration.yaml", "calConsts.h", "calConsts.c", "report.html", ".solve",
+                 ".certificate", "certificate.html", "certificate.pdf"):
         assert not (run / name).exists(), name
+
+
+def test_the_certificate_is_printed_during_the_closing_steps_and_kept_when_the_run_succeeds(command, tmp_path):
+    # The certificate (Chromium, a second or more) no longer waits for the run's end: it begins on the solve's
+    # staged calibration while the steps after the last observation (here a WAIT) run.
+    procedure = yaml.safe_load(SHORT.read_text())
+    procedure["steps"].append({"command": "WAIT", "time": 20, "note": "after the last observation"})
+    path = tmp_path / "short_then_wait.yaml"
+    path.write_text(yaml.safe_dump(procedure, sort_keys=False))
+    cmd = command("calibrate", "--sim", "--procedure", path, "--out", tmp_path / "runs", "--seed", 5)
+    wait_for(lambda: (tmp_path / "runs").is_dir() and any((tmp_path / "runs").iterdir()), 300,
+             message="the run directory", interval=0.1)
+    run = next((tmp_path / "runs").iterdir())
+    wait_for(lambda: (run / ".certificate" / "certificate.pdf").exists() or cmd.process.poll() is not None, 300,
+             message="the certificate begun during the closing steps", interval=0.1)
+    assert cmd.process.poll() is None and (run / "run.yaml").is_file(), cmd.text
+    assert not (run / "certificate.pdf").exists() and not (run / "calibration.yaml").exists()
+    assert cmd.wait(300) == 0, cmd.text
+    assert f"certificate: {run / 'certificate.pdf'}" in cmd.text, cmd.text
+    assert (run / "certificate.pdf").read_bytes().startswith(b"%PDF")
+    certificate = (run / "certificate.html").read_text()
+    assert "Calibration certificate" in certificate and run.name in certificate
+    assert not (run / ".certificate").exists() and not (run / ".solve").exists()
+    assert yaml.safe_load((run / "run.yaml").read_text())["unit"] == "sim"

@@ -260,29 +260,34 @@ def calibrate(args):
     # The store opens before the run, so a wrong --store fails in a second, not after the run; the
     # simulated unit ages by its calibrations there (error model run_drift).
     args.run_index = store_commands.runs_before(args, unit)
-    certificate = []
+    from autocal import verify
+    certificate = verify.RunCertificate(args, layout)
     prediction = _Prediction(plan, layout, params, params_file)
+    stored = []
 
     def report(result, rig_):
-        if result.success and result.run_directory and pathlib.Path(result.run_directory).is_dir():
-            # run.yaml first, then the certificate prints (Chromium) while the report is shown and the run stored.
-            from autocal import verify
-            store_commands.record_run_file(args, result.run_directory, layout)
-            certificate.append(verify.CertificateWriter(args, result.run_directory))
-        return _report_run(result, rig_, plan, params, params_file, prediction)
+        # The nodes end meanwhile (stop() waits for them after this): the report, the store's record and the
+        # certificate (begun during the closing steps when the solve was in by then) are made while they do.
+        succeeded = certificate.result(result)
+        code = _report_run(result, rig_, plan, params, params_file, prediction)
+        if succeeded:
+            stored.append(store_commands.store_record(args, result.run_directory))
+        return code
     try:
         result, code = run_procedure(args, procedure, plan, params_file, params, layout, out, unit, report,
-                                     running=prediction.start)
-        return _finish_run(args, result, layout, code, certificate[0] if certificate else None)
+                                     running=prediction.start, solved=certificate.staged)
+        return _finish_run(args, result, layout, code, stored[0] if stored else None, certificate.started)
     finally:
-        for writer in certificate:   # an error on the way: the certificate still ends before the command
-            writer.finish()
+        certificate.finish()   # an error on the way too: the certificate ends (or goes) before the command
 
 
-def run_procedure(args, procedure, plan, params_file, params, layout, out, unit, report, running=None):
+def run_procedure(args, procedure, plan, params_file, params, layout, out, unit, report, running=None,
+                  solved=None):
     """Runs a procedure on the rig (simulated or real) through the node graph; returns (result, report's code).
 
-    running(): called once the goal runs (work for the report may start then, off the start-up's path).
+    running(): called once the goal runs (work for the report may start then, off the start-up's path);
+    solved(run_directory, staged_calibration): called (from the client's thread) with each feedback that names
+    the solve's staged calibration, while the closing steps run.
     """
     work = pathlib.Path(tempfile.mkdtemp(prefix="autocal-"))
     rig_ = _Rig(args, params_file, params, layout, work)
@@ -301,13 +306,18 @@ def run_procedure(args, procedure, plan, params_file, params, layout, out, unit,
         rig_.wait_ports()
         _check_hardware(client, rig_)
         progress = Progress()
+
+        def on_feedback(feedback):
+            progress.update(feedback)
+            if solved is not None and feedback.staged_calibration:
+                solved(feedback.run_directory, feedback.staged_calibration)
         goal = RunProcedure.Goal(output_root=str(out), unit_name=unit)
         if rig_.attached:  # the graph may run on another machine: the procedure goes as text
             goal.procedure_yaml = procedure.read_text()
         else:
             goal.procedure_file = str(procedure.resolve())
         try:
-            handle = client.send_goal("run_procedure", goal, progress.update, SERVER_TIMEOUT, rig_.alive)
+            handle = client.send_goal("run_procedure", goal, on_feedback, SERVER_TIMEOUT, rig_.alive)
             if running is not None:
                 running()
             result = client.result(handle, plan.total_time * 3 + 300.0, rig_.alive)
@@ -337,21 +347,18 @@ def run_procedure(args, procedure, plan, params_file, params, layout, out, unit,
     return result, code
 
 
-def _finish_run(args, result, layout, code, certificate=None):
-    """A finished run goes into the calibration store, and its certificate into the run directory (written
-    meanwhile by `certificate`, a verify.CertificateWriter, when the report started one)."""
+def _finish_run(args, result, layout, code, stored=None, certificate=False):
+    """A finished run goes into the calibration store (stored: the store's answer when the report stored it
+    already), and its certificate into the run directory (certificate: one is being written meanwhile)."""
     from autocal import store_commands
     if not (result.run_directory and pathlib.Path(result.run_directory).is_dir()):
         return code
-    if certificate is not None:     # run.yaml is written
-        stored = store_commands.store_record(args, result.run_directory)
-    else:
+    if stored is None:
         stored = store_commands.record_run(args, result.run_directory, layout,
                                            message="" if result.success else result.message)
-    if code == 0:
+    if code == 0 and not certificate:
         from autocal import verify
-        if certificate is None:
-            verify.write_certificate(args, result.run_directory)
+        verify.write_certificate(args, result.run_directory)
     return code or stored
 
 

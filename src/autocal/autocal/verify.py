@@ -1,6 +1,7 @@
 """`autocal verify`: the verification procedure run (or a recording evaluated) with the calibration in force, and the certificate."""
 
 import pathlib
+import shutil
 import sys
 import threading
 
@@ -184,21 +185,25 @@ def write_certificate(args, run_dir):
     return html_file
 
 
-def _certificate(args, run_dir):
-    """(certificate.html or None, [(line, to stderr)]): the certificate written, what to tell the user."""
+def _certificate(args, run_dir, calibration=None, into=None):
+    """(certificate.html or None, [(line, to stderr)]): the certificate written, what to tell the user.
+
+    calibration: the run's calibration file when not (yet) its calibration.yaml; into: where the files go
+    (default the run directory); the lines name them in the run directory all the same.
+    """
     from autocal.commands import _params
     from autocal_store import certificate, export, runs
     from autocal_store.store import StoreError
     params_file, params = _params(args)
     errors = rig_errors(params, params_file)
     try:
-        record = runs.calibration_record(run_dir)
+        record = runs.calibration_record(run_dir, calibration_path=calibration)
         cal = export.calibration_of(record)
     except StoreError as exc:
         return None, [(f"autocal: no certificate: {exc}", True)]
-    html_file, pdf_file, problem = certificate.write(run_dir, record, cal, errors, None)
-    return html_file, [(f"certificate: {pdf_file or html_file}", False)] + ([(f"autocal: {problem}", True)]
-                                                                            if problem else [])
+    html_file, pdf_file, problem = certificate.write(into or run_dir, record, cal, errors, None)
+    shown = pathlib.Path(run_dir) / pathlib.Path(pdf_file or html_file).name
+    return html_file, [(f"certificate: {shown}", False)] + ([(f"autocal: {problem}", True)] if problem else [])
 
 
 def _say(lines):
@@ -208,24 +213,131 @@ def _say(lines):
 
 class CertificateWriter:
     """write_certificate in a thread of its own: Chromium prints the PDF (a second or more) while the command
-    prints its report, ends the graph and stores the run. finish() waits for it and tells the user, so the
-    certificate exists when the command exits."""
+    goes on. finish() waits for it and tells the user, so the certificate exists when the command exits.
 
-    def __init__(self, args, run_dir):
+    staged: the solve's calibration staged in the run's .solve/ while the closing steps still run (the run has
+    not succeeded yet): run.yaml is written (before(), the command's part of the record) and the certificate
+    goes into the run's .certificate/; finish() moves it beside the calibration once the run has succeeded,
+    discard() removes it when the run did not.
+    """
+
+    STAGING = ".certificate"
+
+    def __init__(self, args, run_dir, staged=None, before=None):
+        self.run_dir = pathlib.Path(run_dir)
+        self.staging = self.run_dir / self.STAGING if staged else None
         self._outcome = None
-        self._thread = threading.Thread(target=self._write, args=(args, run_dir), name="certificate")
+        self.prepared = threading.Event()   # before() has run (run.yaml is written), or failed
+        self.prepare_failed = False
+        self._thread = threading.Thread(target=self._write, args=(args, staged, before), name="certificate")
         self._thread.start()
 
-    def _write(self, args, run_dir):
+    def _write(self, args, staged, before):
         try:
-            self._outcome = _certificate(args, run_dir)
+            try:
+                if before is not None:
+                    before()
+            except Exception:
+                self.prepare_failed = True
+                raise
+            finally:
+                self.prepared.set()
+            calibration = None
+            if staged:
+                self.staging.mkdir(exist_ok=True)
+                calibration = self._copy(pathlib.Path(staged))
+            self._outcome = _certificate(args, self.run_dir, calibration, self.staging)
         except Exception as exc:  # noqa: BLE001 - handed to finish(), raised in the command's own thread
             self._outcome = exc
+
+    def _copy(self, staged):
+        """A copy of the staged calibration: the sequencer moves the file beside the bag when the run succeeds,
+        which may be now (a solve that ended after the steps)."""
+        copy = self.staging / "calibration.yaml"
+        for source in (staged, self.run_dir / staged.name):
+            try:
+                shutil.copyfile(source, copy)
+                return copy
+            except FileNotFoundError:
+                continue
+        raise FileNotFoundError(f"{staged}: the staged calibration is gone (and not in {self.run_dir})")
 
     def finish(self):
         self._thread.join()
         if isinstance(self._outcome, BaseException):
+            self.discard()
             raise self._outcome
         html_file, lines = self._outcome
+        if self.staging is not None:
+            if html_file is not None:
+                from autocal_store import certificate
+                for name in (certificate.HTML_NAME, certificate.PDF_NAME):
+                    if (self.staging / name).exists():
+                        (self.staging / name).replace(self.run_dir / name)
+                html_file = self.run_dir / certificate.HTML_NAME
+            self.discard()
         _say(lines)
         return html_file
+
+    def discard(self):
+        """A staged certificate of a run that did not succeed: its files go (waits for the writing first)."""
+        self._thread.join()
+        if self.staging is not None:
+            shutil.rmtree(self.staging, ignore_errors=True)
+
+
+class RunCertificate:
+    """The certificate of one `autocal calibrate` run, begun as early as it can be.
+
+    staged() (the run's feedback names the solve's staged calibration) begins it while the closing steps run;
+    result() keeps it when the run succeeded, drops it otherwise, and begins it then when it was not begun;
+    finish() waits for it and tells the user. A run that never gave its result keeps no certificate.
+    """
+
+    def __init__(self, args, layout):
+        self.args, self.layout = args, layout
+        self._lock = threading.Lock()
+        self._writer = None
+        self._open = True   # no result yet: staged() may still begin the certificate
+
+    def _record_run_file(self, run_dir):
+        store_commands.record_run_file(self.args, run_dir, self.layout)
+
+    def staged(self, run_directory, calibration):
+        with self._lock:
+            if not self._open or self._writer is not None or not pathlib.Path(run_directory).is_dir():
+                return
+            self._writer = CertificateWriter(self.args, run_directory, staged=calibration,
+                                             before=lambda: self._record_run_file(run_directory))
+
+    def result(self, result):
+        """True when the run succeeded: its run.yaml is written and its certificate under way."""
+        with self._lock:
+            self._open = False
+            writer = self._writer
+        succeeded = bool(result.success and result.run_directory and pathlib.Path(result.run_directory).is_dir())
+        if writer is not None:
+            writer.prepared.wait()
+            if not succeeded or writer.prepare_failed or writer.run_dir != pathlib.Path(result.run_directory):
+                writer.discard()
+                writer = None
+        if succeeded and writer is None:
+            self._record_run_file(result.run_directory)
+            writer = CertificateWriter(self.args, result.run_directory)
+        self._writer = writer
+        return succeeded
+
+    @property
+    def started(self):
+        return self._writer is not None
+
+    def finish(self):
+        with self._lock:
+            open_, self._open = self._open, False
+            writer, self._writer = self._writer, None
+        if writer is None:
+            return None
+        if open_:
+            writer.discard()
+            return None
+        return writer.finish()

@@ -130,13 +130,16 @@ def _identity(run_dir, run_info, cal=None):
     return unit, run, dir_time
 
 
-def calibration_record(run_dir, unit=None) -> Record:
-    """The calibration record of a run directory (status failed when it holds no calibration)."""
+def calibration_record(run_dir, unit=None, calibration_path=None) -> Record:
+    """The calibration record of a run directory (status failed when it holds no calibration).
+
+    calibration_path: the run's calibration file when it is not (yet) the directory's calibration.yaml.
+    """
     run_dir = pathlib.Path(run_dir).resolve()
     if not run_dir.is_dir():
         raise StoreError(f"{run_dir}: no such run directory")
     info = read_run_file(run_dir)
-    cal_path = run_dir / "calibration.yaml"
+    cal_path = pathlib.Path(calibration_path) if calibration_path else run_dir / "calibration.yaml"
     cal = None
     if cal_path.exists():
         try:

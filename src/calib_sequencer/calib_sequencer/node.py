@@ -152,7 +152,7 @@ class Sequencer(Node):
         self.get_logger().info(f"run {files.directory.name}: {procedure.name}, {len(procedure.steps)} steps, "
                                f"planned {plan.total_time:.1f} s")
         result.run_directory = str(files.directory)
-        solve = RunSolve(self._solve, files.directory, lambda: self._closing)
+        solve = RunSolve(self._solve, files.directory, lambda: self._closing, self.runner.report.solved)
         run.observed = lambda: self._solve_early(run, files, solve)
         try:
             self.runner.execute(run)

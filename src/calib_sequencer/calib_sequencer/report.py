@@ -12,6 +12,8 @@ class Report:
 
     def __init__(self, node, goal_handle, run, files):
         self.node, self.goal_handle, self.run, self.files = node, goal_handle, run, files
+        self._last = None
+        self._staged = ""
 
     def event(self, kind, index, message, observation_yaml=""):
         steps = self.run.procedure.steps
@@ -25,10 +27,18 @@ class Report:
                                   self.node.get_clock().now().nanoseconds)
 
     def feedback(self, progress):
+        self._last = progress
         self.goal_handle.publish_feedback(RunProcedure.Feedback(
             step_index=progress.step_index, step_count=progress.step_count, command=progress.command,
             elapsed=progress.elapsed, remaining=progress.remaining, state=progress.state,
-            live_names=progress.live_names, live_average=progress.live_average))
+            live_names=progress.live_names, live_average=progress.live_average,
+            run_directory=str(self.files.directory), staged_calibration=self._staged))
+
+    def solved(self, staged_calibration):
+        """The early solve succeeded: the feedback names its staged calibration from now on (sent at once)."""
+        self._staged = str(staged_calibration)
+        if self._last is not None:
+            self.feedback(self._last)
 
     def warning(self, text):
         self.node.get_logger().warning(text)

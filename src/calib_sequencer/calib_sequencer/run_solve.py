@@ -19,11 +19,14 @@ STAGING = ".solve"
 class RunSolve:
     """One solve request of one run directory; `send` never blocks the run."""
 
-    def __init__(self, client, directory, closing=lambda: False):
+    def __init__(self, client, directory, closing=lambda: False, solved=lambda staged_calibration: None):
+        """solved(path): called with the staged calibration as soon as a solve succeeded (a client may start on
+        it while the closing steps run); never called for a failed one."""
         self.client = client
         self.directory = pathlib.Path(directory)
         self.staging = self.directory / STAGING
         self.closing = closing
+        self.solved = solved
         self.future = None
         self._done = threading.Event()
 
@@ -39,8 +42,14 @@ class RunSolve:
             return False
         self.staging.mkdir(exist_ok=True)
         self.future = self.client.call_async(request_of(self.staging / "calibration.yaml"))
-        self.future.add_done_callback(lambda _: self._done.set())
+        self.future.add_done_callback(self._on_done)
         return True
+
+    def _on_done(self, future):
+        self._done.set()
+        response = future.result() if not future.cancelled() and future.exception() is None else None
+        if response is not None and response.success and response.calibration_file:
+            self.solved(response.calibration_file)
 
     def wait(self, timeout):
         """The solver's response, or None when it did not come within timeout s (or the node shuts down)."""
