@@ -153,3 +153,18 @@ def test_the_certificate_is_printed_during_the_closing_steps_and_kept_when_the_r
     assert "Calibration certificate" in certificate and run.name in certificate
     assert not (run / ".certificate").exists() and not (run / ".solve").exists()
     assert yaml.safe_load((run / "run.yaml").read_text())["unit"] == "sim"
+
+
+def test_a_wrong_store_ends_the_run_before_its_goal_with_one_line(command, tmp_path):
+    # The store opens beside the graph's start (not before it): a wrong --store still ends the command before
+    # the table moves, with exit 2, one line naming the store, no run directory and no node left.
+    cmd = command("calibrate", "--sim", "--procedure", SHORT, "--out", tmp_path / "runs", "--store", "mysql://db/x")
+    assert cmd.wait(120) == 2, cmd.text
+    lines = [line for line in cmd.text.splitlines() if line.strip()]
+    # The run's first line (the plan, where the node logs go), then the error; stdout and stderr together.
+    assert len(lines) == 2 and "store mysql://db/x: unknown kind of URL" in lines[1], cmd.text
+    assert "step 1/" not in cmd.text and "Traceback" not in cmd.text
+    assert not (tmp_path / "runs").exists() or not any((tmp_path / "runs").iterdir())
+    scratch = scratch_directory(cmd.text)
+    assert processes_mentioning(scratch) == [], "nodes of the graph outlived the command"
+    assert not pathlib.Path(scratch).exists()

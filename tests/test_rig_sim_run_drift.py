@@ -26,6 +26,9 @@ def test_one_seed_is_one_unit_whatever_the_run():
     for name in first.layout.triads:
         np.testing.assert_array_equal(first.correction(name), again.correction(name))
         np.testing.assert_array_equal(first.correction(name), later.correction(name))   # no run_drift: no ageing
+    # `autocal calibrate` asks the store for the unit's earlier runs before the simulator starts only then.
+    assert not first.ages and not _model(drift={"gyro": {"bias": 0.0}}).ages
+    assert _model(drift={"gyro": {"bias": 0.01}}).ages and _model(drift={"accel": {"scale": 1e-4}}).ages
 
 
 def test_run_drift_adds_its_steps_per_earlier_run_and_nothing_else():

@@ -75,14 +75,15 @@ def _layout_path(args, params):
 
 
 def _check_error_model(params, layout):
-    """The simulator's error model, checked against the layout before its node starts (as the node loads it)."""
+    """The simulator's error model, checked against the layout before its node starts (as the node loads it);
+    True when it ages the unit by its earlier runs (run_drift)."""
     from autocal_core.layout import load_layout
     # Not rig_sim.rig: it imports the whole simulator (scipy.signal), seconds before the graph may start.
     from rig_sim.error_model import ErrorModelError, default_error_model_file, load_error_model
     configured = params.get("rig_sim", {}).get("error_model_file") or ""
     try:
         path = pathlib.Path(configured) if configured else default_error_model_file(layout)
-        load_error_model(path, load_layout(layout))
+        return load_error_model(path, load_layout(layout)).ages
     except ErrorModelError as exc:
         raise UserError(f"invalid error model: {exc}") from None
 
@@ -252,14 +253,15 @@ def calibrate(args):
         "calib_sequencer", "procedures", "six_position.yaml")
     plan = _plan(procedure, params, params_file)
     layout = _layout_path(args, params)
-    if args.sim:
-        _check_error_model(params, layout)
+    ages = _check_error_model(params, layout) if args.sim else False
     out = pathlib.Path(args.out or params.get("calib_sequencer", {}).get("output_root") or "runs").resolve()
     unit = args.unit or ("sim" if args.sim else "unit")
     from autocal import store_commands
-    # The store opens before the run, so a wrong --store fails in a second, not after the run; the
-    # simulated unit ages by its calibrations there (error model run_drift).
-    args.run_index = store_commands.runs_before(args, unit)
+    # The store opens as the graph starts, so a wrong --store fails in a second, not after the run; a simulated
+    # unit that ages by its calibrations there (error model run_drift) waits for it before the simulator starts.
+    store = _StoreCheck(args, unit)
+    if ages:
+        args.run_index = store.runs()
     from autocal import verify
     certificate = verify.RunCertificate(args, layout)
     prediction = _Prediction(plan, layout, params, params_file)
@@ -275,16 +277,41 @@ def calibrate(args):
         return code
     try:
         result, code = run_procedure(args, procedure, plan, params_file, params, layout, out, unit, report,
-                                     running=prediction.start, solved=certificate.staged)
+                                     running=prediction.start, solved=certificate.staged, ready=store.runs)
         return _finish_run(args, result, layout, code, stored[0] if stored else None, certificate.started)
     finally:
         certificate.finish()   # an error on the way too: the certificate ends (or goes) before the command
 
 
+class _StoreCheck:
+    """The store opened and the unit's calibrations counted in a thread, beside the graph's start (the store's
+    first query, its modules' import included, is 0.2 to 0.5 s); runs() waits for it."""
+
+    def __init__(self, args, unit):
+        self._count = self._error = None
+        self._thread = threading.Thread(target=self._ask, args=(args, unit), name="store-check", daemon=True)
+        self._thread.start()
+
+    def _ask(self, args, unit):
+        from autocal import store_commands
+        try:
+            self._count = store_commands.runs_before(args, unit)
+        except Exception as exc:  # noqa: BLE001 - raised in the command's own thread by runs()
+            self._error = exc
+
+    def runs(self):
+        """The unit's calibrations in the store; the store's error (UserError: a wrong --store) raised here."""
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+        return self._count
+
+
 def run_procedure(args, procedure, plan, params_file, params, layout, out, unit, report, running=None,
-                  solved=None):
+                  solved=None, ready=None):
     """Runs a procedure on the rig (simulated or real) through the node graph; returns (result, report's code).
 
+    ready(): called once the rig answers, before the goal goes (it may raise UserError: the graph then ends);
     running(): called once the goal runs (work for the report may start then, off the start-up's path);
     solved(run_directory, staged_calibration): called (from the client's thread) with each feedback that names
     the solve's staged calibration, while the closing steps run.
@@ -299,12 +326,19 @@ def run_procedure(args, procedure, plan, params_file, params, layout, out, unit,
     client = closing = None
     handle = None
     result = None
+    refused = False
     try:
         rig_.start(wait_ports=False)
         # The command's own ROS start-up overlaps the nodes'.
         client = RigClient(namespace=rig_.namespace)
         rig_.wait_ports()
         _check_hardware(client, rig_)
+        if ready is not None:
+            try:
+                ready()
+            except UserError:   # not the rig's fault (a wrong --store): its logs say nothing of it
+                refused = True
+                raise
         progress = Progress()
 
         def on_feedback(feedback):
@@ -343,7 +377,7 @@ def run_procedure(args, procedure, plan, params_file, params, layout, out, unit,
             if each is not None:
                 each.close()
         rig_.stop()
-        _keep_with_run(result, rig_, work)
+        _keep_with_run(result, rig_, work, keep_logs=not refused)
     return result, code
 
 
@@ -381,11 +415,15 @@ def _interrupt(client, handle):
         pass
 
 
-def _keep_with_run(result, rig_, work):
-    """The simulator's ground truth and the node logs go into the run directory; the scratch goes."""
+def _keep_with_run(result, rig_, work, keep_logs=True):
+    """The simulator's ground truth and the node logs go into the run directory; the scratch goes (without a
+    run directory it stays for its logs, unless keep_logs is False)."""
     run_dir = pathlib.Path(result.run_directory) if result is not None and result.run_directory else None
     if run_dir is None or not run_dir.is_dir():
-        print(f"autocal: node logs kept in {rig_.graph.log_dir}", file=sys.stderr)
+        if keep_logs:
+            print(f"autocal: node logs kept in {rig_.graph.log_dir}", file=sys.stderr)
+        else:
+            shutil.rmtree(work, ignore_errors=True)
         return
     if rig_.truth_file.exists():
         shutil.copy2(rig_.truth_file, run_dir / "sim_truth.yaml")

@@ -181,6 +181,7 @@ class ErrorModel:
     temperature: TemperatureProfile
     sensors: dict = field(default_factory=dict)
     seed: int = 0
+    ages: bool = False      # run_drift moves some sensor: the unit's earlier runs (run_index) change it
 
     def channel_of_field(self):
         """Layout field index -> (sensor, module axis) for every modelled accel/gyro field."""
@@ -328,16 +329,18 @@ class _Builder:
             self.fail("sensors", "must be a non-empty mapping of name -> sensor")
         built = {name: self.sensor(name, item, models, draw) for name, item in sensors.items()}
         drift = self.mapping(data.get("run_drift", {}), "run_drift", KINDS)
+        ages = False
         for kind in KINDS:
             step = self.mapping(drift.get(kind, {}), f"run_drift.{kind}", _RUN_DRIFT)
+            bias = self.number(step.get("bias", 0.0), f"run_drift.{kind}.bias", -1e3, 1e3)
+            scale = self.number(step.get("scale", 0.0), f"run_drift.{kind}.scale", -0.01, 0.01)
             for sensor in built.values():
                 if sensor.kind == kind:
                     # After every draw, so drift never changes what the seed gives the other parameters.
-                    sensor.bias = sensor.bias + self.run_index * self.number(
-                        step.get("bias", 0.0), f"run_drift.{kind}.bias", -1e3, 1e3)
-                    sensor.scale = sensor.scale + self.run_index * self.number(
-                        step.get("scale", 0.0), f"run_drift.{kind}.scale", -0.01, 0.01)
-        model = ErrorModel(str(self.path), self.layout, firmware, temperature, built, self.seed)
+                    sensor.bias = sensor.bias + self.run_index * bias
+                    sensor.scale = sensor.scale + self.run_index * scale
+                    ages = ages or bias != 0.0 or scale != 0.0
+        model = ErrorModel(str(self.path), self.layout, firmware, temperature, built, self.seed, ages)
         self.check_coverage(model)
         return model
 
