@@ -27,3 +27,14 @@ def test_a_teardown_that_ends_returns_and_its_error_reaches_the_caller():
     assert calls == ["done"]
     with pytest.raises(RuntimeError, match="context gone"):
         teardown.bounded(lambda: (_ for _ in ()).throw(RuntimeError("context gone")), "test_node")
+
+
+LEAVING = ("import atexit, sys; from autocal_core import teardown; atexit.register(lambda: print('finalised')); "
+           "print('kept', end=''); sys.stderr.write('also kept'); teardown.leave(3)")
+
+
+def test_leave_ends_the_process_with_its_code_and_its_output_flushed_without_python_teardown():
+    # Piped output is block-buffered: only the flush in leave() gets it out before os._exit.
+    done = subprocess.run([sys.executable, "-c", LEAVING], capture_output=True, text=True, timeout=30)
+    assert done.returncode == 3
+    assert done.stdout == "kept" and done.stderr == "also kept"    # no 'finalised': atexit handlers skipped

@@ -321,15 +321,15 @@ def run_procedure(args, procedure, plan, params_file, params, layout, out, unit,
     print(f"autocal: {plan.procedure.name}: {len(plan.steps)} steps, planned {plan.total_time:.0f} s on the "
           f"{_rig_text(rig_)} "
           f"(ROS_DOMAIN_ID {rig_.env['ROS_DOMAIN_ID']}, node logs in {rig_.graph.log_dir})", flush=True)
-    from autocal.client import ClientError, RigClient
-    from calib_interfaces.action import RunProcedure
     client = closing = None
     handle = None
     result = None
     refused = False
     try:
         rig_.start(wait_ports=False)
-        # The command's own ROS start-up overlaps the nodes'.
+        # The command's own ROS start-up (rclpy's import included) overlaps the nodes'.
+        from autocal.client import ClientError, RigClient
+        from calib_interfaces.action import RunProcedure
         client = RigClient(namespace=rig_.namespace)
         rig_.wait_ports()
         _check_hardware(client, rig_)

@@ -66,3 +66,15 @@ def finish(name, nodes=(), executors=(), executor_timeout=2.0, timeout=TIMEOUT_S
                 print(f"{name}: while destroying a node: {error!r}", file=sys.stderr)
         rclpy.try_shutdown()
     bounded(run, name, timeout)
+
+
+def leave(code=0):
+    """The process ends here without Python's own teardown (the modules' finalisation: 0.5 to 3 s with numpy,
+    scipy and matplotlib loaded, on the exit path of every run), stdout and stderr flushed first. A node calls
+    it after finish(), on its normal way out only (a failure's exception still ends it the usual way)."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (BrokenPipeError, ValueError):
+            pass
+    os._exit(code)

@@ -277,3 +277,4 @@ def main(args=None):
         node.shutdown()     # the bag is closed first
         teardown.finish("calib_sequencer", (node.io, node), (executor, io_executor), executor_timeout=4.0,
                         timeout=10.0)
+    teardown.leave()

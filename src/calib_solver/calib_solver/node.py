@@ -97,3 +97,4 @@ def main(args=None):
         teardown.spin(lambda: rclpy.spin(node))
     finally:
         teardown.finish("calib_solver", [node])
+    teardown.leave()

@@ -489,3 +489,4 @@ def main(args=None):
     finally:
         node.link.stop()    # the port is closed first
         teardown.finish("imu_bridge", [node])
+    teardown.leave()

@@ -442,3 +442,4 @@ def main(args=None):
         teardown.spin(executor.spin)
     finally:
         teardown.finish("operator_console", [node])
+    teardown.leave()

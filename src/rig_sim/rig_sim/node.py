@@ -176,3 +176,4 @@ def main(args=None):
         if node is not None:
             node.shutdown()     # the links and ptys are removed first
         teardown.bounded(lambda: (node is not None and node.destroy_node(), rclpy.try_shutdown()), "rig_sim")
+    teardown.leave()

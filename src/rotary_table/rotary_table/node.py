@@ -291,6 +291,7 @@ def main(args=None):
         if node is not None:
             node.close()    # AB or ST, the port closed: first
         teardown.finish("rotary_table", [node] if node is not None else [], [executor] if node is not None else [])
+    teardown.leave()
 
 
 if __name__ == "__main__":
