@@ -482,6 +482,11 @@ def test_the_page_lists_the_rigs_it_sees_shows_each_and_stops_the_one_shown(page
         wait_for(lambda: page.page.evaluate(f"Array.from({options}, o => o.value).sort().join(',')") == ",rig_b",
                  120, interval=0.2, message=f"both rigs in the selector; autocal up: {other.text[-500:]}")
         assert page.text("#stop") == "STOP (root)" and page.text("#homed") == "yes"
+        # What the page shows after each push (a MutationObserver's records come after the whole push's update).
+        page.page.evaluate("""() => { window.shownPairs = new Set();
+            const text = (id) => document.getElementById(id).textContent;
+            new MutationObserver(() => window.shownPairs.add(JSON.stringify([text('stop'), text('homed')])))
+              .observe(document.body, {subtree: true, childList: true, characterData: true}); }""")
 
         page.page.select_option("#rig", "rig_b")
         page.wait_text("#manual-message", r"showing rig rig_b")
@@ -497,6 +502,11 @@ def test_the_page_lists_the_rigs_it_sees_shows_each_and_stops_the_one_shown(page
         page.page.select_option("#rig", "")
         page.wait_text("#stop", r"^STOP \(root\)$")
         page.wait_text("#homed", r"^yes$")
+        # Never a rig's name over another rig's table (rig_b's table is never homed, the root's is), and the
+        # root shown again shows its table at once (the console kept it), not "-" until it publishes again.
+        pairs = {tuple(json.loads(p)) for p in page.page.evaluate("Array.from(window.shownPairs)")}
+        wrong = {("STOP rig_b", "yes"), ("STOP (root)", "no"), ("STOP (root)", "-")}
+        assert not pairs & wrong, sorted(pairs)
         assert page.foreign == [] and page.errors == []
     finally:
         other.interrupt()

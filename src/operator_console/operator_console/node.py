@@ -56,15 +56,17 @@ def _wait(future, timeout):
 
 
 class RigLink:
-    """The console's subscriptions and clients of the one rig it shows, each message into that rig's own state.
+    """The console's subscriptions and clients of one rig, each message into that rig's own state.
 
-    Made when the rig is chosen, destroyed when another one is: a message of another rig never reaches
-    this state (no crosstalk by construction), and only the shown rig's frames cost the console CPU.
+    Made when the rig is first shown, then kept: a message of another rig never reaches this state (no
+    crosstalk by construction), and a rig shown again shows its state at once. Re-made at each switch,
+    a rig's table state waited for the table to match the new reader (once more than 20 s on a loaded
+    machine). Only the frames' subscription, the costly one, is the shown rig's alone (show(), hide()).
     """
 
     def __init__(self, node, namespace, state):
         self.node, self.namespace, self.state = node, namespace, state
-        name = lambda relative: rigs.topic(namespace, relative)  # noqa: E731
+        name = self._name
         self.actions = {"home": ActionClient(node, Home, name("table/home")),
                         "move_to": ActionClient(node, MoveTo, name("table/move_to")),
                         "rotate": ActionClient(node, Rotate, name("table/rotate")),
@@ -72,36 +74,48 @@ class RigLink:
         self.params_client = node.create_client(GetParameters, name("rotary_table/get_parameters"))
         self.limits_pending = False
         self.frame_reader = FrameReader()
+        self.frames = None
         self.subscriptions = [
             node.create_subscription(TableState, name("table/state"), self._on_table, 10),
+            node.create_subscription(DiagnosticArray, name("diagnostics"), self._on_diagnostics, 20)]
+
+    def _name(self, relative):
+        return rigs.topic(self.namespace, relative)
+
+    @property
+    def shown(self):
+        return self.node.link is self
+
+    def show(self):
+        """On the executor's thread: this rig's frames from now on (the plots start afresh)."""
+        if self.frames is None:
+            self.state.restart_frames()
             # Best effort: a slow console never holds the bridge's publisher back.
             # Its bytes (raw): unpacked in place by FrameReader, the frames' rate costs no message objects.
-            node.create_subscription(RawFrame, name("imu/raw_frame"), self._on_frame,
-                                     QoSProfile(depth=200, reliability=ReliabilityPolicy.BEST_EFFORT), raw=True),
-            node.create_subscription(DiagnosticArray, name("diagnostics"), self._on_diagnostics, 20)]
+            self.frames = self.node.create_subscription(
+                RawFrame, self._name("imu/raw_frame"), self._on_frame,
+                QoSProfile(depth=200, reliability=ReliabilityPolicy.BEST_EFFORT), raw=True)
+
+    def hide(self):
+        """On the executor's thread: no frame of this rig is taken after it."""
+        if self.frames is not None:
+            self.node.destroy_subscription(self.frames)
+            self.frames = None
 
     def _on_table(self, msg):
         self.state.on_table(msg)
-        if self.node.foxglove is not None:
+        if self.node.foxglove is not None and self.shown:
             self.node.foxglove.on_table(msg, self.state.homed)
 
     def _on_frame(self, data):
         names, values, counter, lost = self.frame_reader.read(data)
         self.state.on_frame(names, values, lost)
-        if self.node.foxglove is not None:
+        if self.node.foxglove is not None and self.shown:
             self.node.foxglove.on_frame(names, values, counter, lost)
 
     def _on_diagnostics(self, msg):
         self.state.on_diagnostics([(s.name, s.level[0] if isinstance(s.level, bytes) else s.level, s.message,
                                     {kv.key: kv.value for kv in s.values}) for s in msg.status])
-
-    def destroy(self):
-        """On the executor's thread: no callback of this rig runs after it."""
-        for subscription in self.subscriptions:
-            self.node.destroy_subscription(subscription)
-        for client in self.actions.values():
-            client.destroy()
-        self.node.destroy_client(self.params_client)
 
 
 class ConsoleNode(Node):
@@ -136,7 +150,9 @@ class ConsoleNode(Node):
         # the shown one (at first the console's own namespace) its subscriptions and other clients.
         self._found = {}               # namespace -> rig node names, as last discovered
         self.stop_clients = {}
+        self.links = {}                # namespace -> RigLink of every rig shown so far
         self.link = self._link(self.get_namespace())
+        self.link.show()
         self.create_timer(DISCOVERY_PERIOD_S, self._discover)
         self.create_timer(2.0, self._ask_limits)
 
@@ -169,8 +185,10 @@ class ConsoleNode(Node):
         return self.stop_clients[namespace]
 
     def _link(self, namespace):
-        self._stop_client(namespace)
-        return RigLink(self, namespace, ConsoleState(*self._fields, rig=namespace))
+        if namespace not in self.links:
+            self._stop_client(namespace)
+            self.links[namespace] = RigLink(self, namespace, ConsoleState(*self._fields, rig=namespace))
+        return self.links[namespace]
 
     def _discover(self):
         nodes = self.get_node_names_and_namespaces()
@@ -214,7 +232,8 @@ class ConsoleNode(Node):
         if namespace != self.link.namespace:
             def switch():
                 old, self.link = self.link, self._link(namespace)
-                old.destroy()
+                old.hide()
+                self.link.show()
             self._on_executor(switch, "show rig")
             self.get_logger().info(f"showing rig {namespace}")
         return {"shown": rigs.name_of(namespace), "rigs": self.rig_list()}

@@ -223,10 +223,13 @@ class ConsoleServer:
             await asyncio.sleep(max(0.0, next_time - loop.time()))
             if loop.time() - next_time > 1.0:      # fell far behind (a suspended process): start afresh
                 next_time = loop.time()
-            samples = self.backend.state.drain_samples()
+            # One rig's state for the whole push: a switch between two reads sent one rig's samples under
+            # the other's name.
+            state = self.backend.state
+            samples = state.drain_samples()
             if not self.sockets:
                 continue
-            shared = json.dumps({"state": self.backend.state.snapshot(), "samples": samples,
+            shared = json.dumps({"state": state.snapshot(), "samples": samples,
                                  "rigs": self.backend.rig_list()}, allow_nan=False)
             holder = self.backend.control.current()
             for ws, client in list(self.sockets.items()):

@@ -124,6 +124,13 @@ class ConsoleState:
                         except ValueError:
                             pass
 
+    def restart_frames(self):
+        """The rig shown again after its frames paused: its rate measured afresh, no samples from before."""
+        with self._lock:
+            self._rate_window.clear()
+            self._first_frame = None
+            self.samples.drain()
+
     def set_limits(self, limits):
         with self._lock:
             self.limits = limits

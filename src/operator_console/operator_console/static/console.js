@@ -202,8 +202,9 @@ function addSamples(samples) {
 // ---- the live state -------------------------------------------------------------------------------
 let fieldsKey = null;
 let lastRunStatus = null;
-function showTable(t) {
-  if (!t) return;
+function showTable(table) {
+  // No table state of the rig shown yet (just switched to): "-", never the values of the rig shown before.
+  const t = table || { inner: {}, outer: {} };
   $("ia-pos").textContent = fmt(t.inner.position, 4); $("ia-rate").textContent = fmt(t.inner.rate, 3);
   $("oa-pos").textContent = fmt(t.outer.position, 4); $("oa-rate").textContent = fmt(t.outer.rate, 3);
   $("ia-moving").textContent = yesNo(t.inner.moving); $("oa-moving").textContent = yesNo(t.outer.moving);
@@ -211,10 +212,14 @@ function showTable(t) {
   $("moving").textContent = yesNo(t.moving); $("active-goal").textContent = t.active_goal || "-";
   $("wrap-left").textContent = fmt(t.wrap_left, 1); $("wrap").textContent = fmt(t.outer_wrap, 1);
   $("cable-wrap").textContent = fmt(t.cable_wrap, 0);
-  $("table-error").textContent = t.error_code ? `${t.error_code} ${t.error_text}` : "none";
+  $("table-error").textContent = !table ? "-" : t.error_code ? `${t.error_code} ${t.error_text}` : "none";
 }
 function showRun(run) {
-  if (!run) return;
+  if (!run) {   // none on the rig shown: nothing of a run of the rig shown before stays
+    $("run-line").textContent = "no run"; $("run-bar").value = 0; $("live-mean").replaceChildren();
+    $("run-end").hidden = true;
+    return;
+  }
   const total = (run.elapsed || 0) + (run.remaining || 0);
   $("run-line").textContent = `${run.name || run.procedure}: ${run.status} - step ${run.step} of ${run.count} ` +
     `${run.command || ""} ${run.state || ""} - elapsed ${clock(run.elapsed)}, remaining ${clock(run.remaining)}`;
@@ -246,7 +251,7 @@ function show(message) {
   const s = message.data.state;
   consoleStats.updates++;
   consoleStats.lastUpdate = s;
-  // Another rig: its own plots from its first sample (its times start again), its name on STOP.
+  // Another rig: its own plots from its samples since it is shown, its name on STOP.
   const key = JSON.stringify([s.fields, s.rig]);
   if (key !== fieldsKey) { fieldsKey = key; makePlots(s.fields); lastRunStatus = null; }
   shownRig = s.rig;
