@@ -243,6 +243,28 @@ def test_stop_service_during_motion(table):
     assert status == SUCCEEDED, result.message
 
 
+def test_a_goal_that_names_an_older_stop_count_ends_without_moving(table):
+    # A run's goals carry the stop count the run began with (calib_sequencer): a STOP between two of them ends
+    # the next one before anything reaches the axes, even when the sender has not seen the count change yet.
+    client, emu, _ = table
+    status, result = client.run("move_to", inner_angle=10.0, outer_angle=0.0)
+    assert status == SUCCEEDED, result.message
+    before = client.states[-1].stop_count
+    assert client.stop().success
+    t_goal = time.monotonic()
+    status, result = client.run("move_to", inner_angle=0.0, outer_angle=0.0, stop_count=before)
+    assert status == ABORTED and result.error_code == STOPPED, result.message
+    # Nothing but the poll's queries: no motor on, no motion command.
+    commands = [c for c in sent(emu, t_goal) if not c.endswith("?")]
+    assert not [c for c in commands if any(m in c for m in ("PA", "PR", "MV", "MO"))], commands
+    assert emu.axis_state(1)[0] == pytest.approx(10.0, abs=1e-3)
+    # The count the table has now (or -1, the default: not checked) moves it.
+    status, result = client.run("move_to", inner_angle=0.0, outer_angle=0.0, stop_count=before + 1)
+    assert status == SUCCEEDED, result.message
+    status, result = client.run("move_to", inner_angle=5.0, outer_angle=0.0)
+    assert status == SUCCEEDED, result.message
+
+
 @pytest.mark.parametrize("kind, fields, limit", [
     ("move_to", dict(inner_angle=181.0, outer_angle=0.0), "inner_min/inner_max"),
     ("move_to", dict(inner_angle=0.0, outer_angle=-180.5), "outer_min/outer_max"),

@@ -89,11 +89,14 @@ class Table(Protocol):
     def missing(self, timeout: float) -> str | None:
         """The name of the first table action not available within timeout s; None when all are."""
 
-    def home(self) -> TableGoal: ...
+    # stops: the table's stop_count the run began with; the table refuses the goal when it has had a table/stop
+    # since (this run's view of its state may lag behind a STOP between two goals). None: not checked.
 
-    def move_to(self, inner: float, outer: float) -> TableGoal: ...
+    def home(self, stops: int | None = None) -> TableGoal: ...
 
-    def rotate(self, inner_rate: float, outer_rate: float, duration: float) -> TableGoal: ...
+    def move_to(self, inner: float, outer: float, stops: int | None = None) -> TableGoal: ...
+
+    def rotate(self, inner_rate: float, outer_rate: float, duration: float, stops: int | None = None) -> TableGoal: ...
 
     def stop(self, timeout: float) -> str | None:
         """Stops every axis at once (AB); the table's answer, None when it did not answer."""
@@ -342,7 +345,7 @@ class Runner:
         self._feedback(run, "starting")
         observation_yaml = ""
         if step.command == "HOME":
-            self._table_goal(run, self.table.home(), planned.duration, "home")
+            self._table_goal(run, self.table.home(stops=run.initial_stops), planned.duration, "home")
         elif step.command == "MOVE":
             self._move_to(run, step.pos_ia, step.pos_oa, planned)
         elif step.command == "WAIT":
@@ -363,7 +366,8 @@ class Runner:
         if state is not None and state.standing \
                 and abs(state.inner_position - inner) < 1e-3 and abs(state.outer_position - outer) < 1e-3:
             return
-        self._table_goal(run, self.table.move_to(float(inner), float(outer)), planned.duration, "move_to")
+        self._table_goal(run, self.table.move_to(float(inner), float(outer), stops=run.initial_stops),
+                         planned.duration, "move_to")
 
     def _table_goal(self, run, goal, planned_duration, name, wait_result=True):
         """Waits for a table goal's acceptance (and result); a failure aborts the run."""
@@ -515,7 +519,8 @@ class Runner:
         # The table ends the rotation itself stop_latency after the window should have ended (the plan's
         # allowance, inside the cable-wrap check): a sequencer that dies mid-rotation leaves no table spinning.
         hold = settings.rate_settle_time + step.time + settings.stop_latency
-        goal = self._table_goal(run, self.table.rotate(float(step.speed_ia), float(step.speed_oa), hold),
+        goal = self._table_goal(run, self.table.rotate(float(step.speed_ia), float(step.speed_oa), hold,
+                                                      stops=run.initial_stops),
                                 planned.duration, "rotate", wait_result=False)
         ramp = planned.settle - settings.rate_settle_time
         self._wait(run, lambda: goal.steady() or goal.result() is not None, ramp + settings.command_margin,

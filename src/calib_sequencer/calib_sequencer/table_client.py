@@ -88,22 +88,23 @@ class TableClient:
                 return name
         return None
 
-    def _send(self, client, goal):
+    def _send(self, client, goal, stops):
         # The sender's name: the table stops a goal whose sender has left the graph (docs/contracts.md).
         goal.client = self.node.get_fully_qualified_name()
+        goal.stop_count = -1 if stops is None else int(stops)
         sent = _Goal(self.notify)
         sent.attach(client.send_goal_async(goal, feedback_callback=sent.on_feedback))
         return sent
 
-    def home(self):
-        return self._send(self.home_client, Home.Goal())
+    def home(self, stops=None):
+        return self._send(self.home_client, Home.Goal(), stops)
 
-    def move_to(self, inner, outer):
-        return self._send(self.move_client, MoveTo.Goal(inner_angle=float(inner), outer_angle=float(outer)))
+    def move_to(self, inner, outer, stops=None):
+        return self._send(self.move_client, MoveTo.Goal(inner_angle=float(inner), outer_angle=float(outer)), stops)
 
-    def rotate(self, inner_rate, outer_rate, duration):
+    def rotate(self, inner_rate, outer_rate, duration, stops=None):
         return self._send(self.rotate_client, Rotate.Goal(inner_rate=float(inner_rate), outer_rate=float(outer_rate),
-                                                          duration=float(duration)))
+                                                          duration=float(duration)), stops)
 
     def stop(self, timeout):
         response = parameters.call(self.stop_client, Trigger.Request(), timeout, self.closing)

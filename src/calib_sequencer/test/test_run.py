@@ -51,6 +51,8 @@ class FakeGoal:
         self.sent = time.monotonic()
         self.steady_since = None
         self.steady_wall_ns = None
+        self.started = None             # when the table took it and began to move
+        self.stops = None               # the stop count it carries (None: not checked)
 
     def accepted(self):
         return self._accepted
@@ -83,6 +85,7 @@ class FakeTable:
         self.steady_report_delay = 0.0  # s from steady to its report (the graph's latency under load)
         self.cancel_answer = None       # (status, error code, message) a rotation's cancel ends with
         self.connected = True           # the controller's link, as the state shows it
+        self.stops_shown = None         # the stop_count its state shows, when it lags (None: the true one)
         self._lock = threading.Lock()
         self._running = True
         self._thread = threading.Thread(target=self._loop, daemon=True)
@@ -96,20 +99,21 @@ class FakeTable:
     def missing(self, timeout):
         return self.missing_action
 
-    def _send(self, kind, *args):
+    def _send(self, kind, *args, stops=None):
         goal = FakeGoal(self, kind, args)
+        goal.stops = stops
         with self._lock:
             self.goals.append(goal)
         return goal
 
-    def home(self):
-        return self._send("home")
+    def home(self, stops=None):
+        return self._send("home", stops=stops)
 
-    def move_to(self, inner, outer):
-        return self._send("move_to", inner, outer)
+    def move_to(self, inner, outer, stops=None):
+        return self._send("move_to", inner, outer, stops=stops)
 
-    def rotate(self, inner_rate, outer_rate, duration):
-        return self._send("rotate", inner_rate, outer_rate, duration)
+    def rotate(self, inner_rate, outer_rate, duration, stops=None):
+        return self._send("rotate", inner_rate, outer_rate, duration, stops=stops)
 
     def stop(self, timeout):
         self.stops += 1
@@ -133,6 +137,10 @@ class FakeTable:
             goal._accepted = goal.kind not in self.reject
             if not goal._accepted:
                 goal._result = run_module.GoalResult(run_module.ABORTED, False, 0, "rejected")
+                return
+            if goal.stops is not None and goal.stops != self.stops:
+                # As rotary_table: a table/stop since the sender's run began ends the goal before it moves.
+                goal._result = run_module.GoalResult(run_module.ABORTED, False, -12, "stopped by table/stop (AB)")
                 return
             goal.started = now
         if goal.kind in self.fail and now - goal.started > MOTION_S / 2:
@@ -174,7 +182,8 @@ class FakeTable:
                         self._step(goal, now)
                 state = run_module.TableState(
                     time.time_ns(), self.connected, self.pose[0], self.pose[1], self.rates[0], self.rates[1],
-                    self.moving, self.moving, self.error[0], self.error[1], self.pose[1], self.stops)
+                    self.moving, self.moving, self.error[0], self.error[1], self.pose[1],
+                    self.stops if self.stops_shown is None else self.stops_shown)
             last = now
             if now >= next_state:
                 self.runner.on_table_state(state)
@@ -430,6 +439,23 @@ def test_a_stop_pressed_while_the_table_stands_ends_the_run_before_its_next_move
     error = execution.join()
     assert isinstance(error, run_module.Abort) and "stopped (table/stop)" in str(error)
     assert [g.kind for g in rig.table.goals] == ["move_to"]      # the STATIC's move; never the next
+
+
+def test_a_stop_the_run_has_not_seen_yet_still_ends_it_before_its_next_move(rig_factory):
+    # The STOP lands between two goals and the table's state that counts it has not reached the run yet (a
+    # loaded machine): the next goal carries the stop count the run began with, and the table refuses it.
+    rig = rig_factory()
+    run = procedure({"command": "STATIC", "pos_ia": 10, "pos_oa": 0, "time": 0.5},
+                    {"command": "MOVE", "pos_ia": 0, "pos_oa": 0})
+    execution = Execution(rig, run)
+    wait_for(lambda: run.window is not None and run.window.frames, 10, "the window at rest")
+    rig.table.stops_shown = rig.table.stops   # its state goes on showing the count before the STOP
+    rig.table.stop(1.0)
+    error = execution.join()
+    assert isinstance(error, run_module.Abort) and "stopped by table/stop" in str(error), error
+    moves = [g for g in rig.table.goals if g.kind == "move_to"]
+    assert len(moves) == 2 and [g.stops for g in moves] == [0, 0]
+    assert moves[1].started is None and rig.table.pose == [10.0, 0.0]     # the second never moved
 
 
 def test_an_abort_on_a_lost_controller_link_waits_to_see_the_axes_stand(rig_factory):

@@ -351,7 +351,10 @@ class Table:
             rejection = None
         except OutOfLimitsError as exc:
             rejection = exc
-        run = Run(kind, goal, link, rejection, self._stop_seq)
+        # A goal that names the stop count its sender's run began with is measured against that: a table/stop
+        # since (between two of the run's goals) ends it at its first check, before anything moves.
+        expected = getattr(goal, "stop_count", -1)
+        run = Run(kind, goal, link, rejection, expected if expected >= 0 else self._stop_seq)
         if rejection is None:
             with self._live_lock:
                 for other in self._live:
@@ -371,6 +374,7 @@ class Table:
             try:
                 if run.rejection is not None:
                     raise GoalEnd("aborted", REJECTED, str(run.rejection))
+                self._check(run, stop_axes=False)   # a table/stop since its sender's run began: nothing is sent
                 self._acquire_motion(run)
                 try:
                     self._active = run
@@ -416,6 +420,8 @@ class Table:
         """Raises GoalEnd when the goal must end: stop service, fault, sender gone, shutdown, cancel, pre-emption."""
         if self._stop_seq != run.stop_seq:
             if stop_axes:
+                # AB again: a motion command of this goal may have left just after the service's AB.
+                self._abort(run)
                 self._wait_standing(run, check=False)
             raise GoalEnd("aborted", STOPPED, "stopped by table/stop (AB)")
         lost = self._link_lost(run)
