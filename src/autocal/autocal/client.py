@@ -86,7 +86,7 @@ class RigClient:
 
     def wait_for_server(self, name, timeout, alive=lambda: None):
         client = self.actions[name]
-        self.wait(client.server_is_ready, timeout, f"no action server {client._action_name}", alive)
+        self.wait(client.server_is_ready, timeout, f"no action server {client._action_name}", alive, interval=0.01)
         return client
 
     def send_goal(self, name, goal, feedback=None, timeout=10.0, alive=lambda: None):
@@ -102,7 +102,8 @@ class RigClient:
             if feedback:
                 feedback(message.feedback)
         future = client.send_goal_async(goal, feedback_callback=on_feedback, goal_uuid=goal_id)
-        self.wait(lambda: future.done() or running.is_set(), timeout, f"{name}: the goal was not answered", alive)
+        self.wait(lambda: future.done() or running.is_set(), timeout, f"{name}: the goal was not answered", alive,
+                  interval=0.01)
         if not future.done():
             # Feedback of this goal, but no answer yet: give the answer a moment (it may just be behind).
             deadline = time.monotonic() + GOAL_ANSWER_GRACE_S

@@ -14,6 +14,7 @@ from autocal.progress import Progress
 
 SENSOR_TIMEOUT = 15.0      # s for the first frame of the sensor unit, once its node is up
 TABLE_TIMEOUT = 15.0       # s for the table node, once up, to report a connected controller
+CHECK_POLL_S = 0.01        # s between looks at the rig before the goal (start-up's critical path)
 SERVER_TIMEOUT = 60.0      # s for the graph's nodes and action servers to appear
 
 
@@ -205,7 +206,7 @@ class _Rig:
             self.alive()
             if time.monotonic() > deadline:
                 raise UserError("the simulated rig did not create its serial ports within 30 s")
-            time.sleep(0.05)
+            time.sleep(0.01)   # on the run's critical path: the table node opens the port as it appears
 
     def stop(self):
         self.graph.stop()
@@ -228,16 +229,18 @@ def _check_hardware(client, rig_):
     try:
         for topic, node in (("imu/raw_frame", "imu_bridge"), ("table/state", "rotary_table")):
             client.wait(lambda topic=topic: client.node.count_publishers(topic) > 0, SERVER_TIMEOUT,
-                        f"the {node} node did not appear in the graph (no publisher of {topic})", rig_.alive)
+                        f"the {node} node did not appear in the graph (no publisher of {topic})", rig_.alive,
+                        interval=CHECK_POLL_S)
         client.wait(lambda: client.frames > 0, SENSOR_TIMEOUT,
-                    f"sensor silent: no frame from {rig_.imu_port}", rig_.alive)
+                    f"sensor silent: no frame from {rig_.imu_port}", rig_.alive, interval=CHECK_POLL_S)
         # The table node publishes its state at every poll, connected or not: until one arrives, this command
         # has not yet matched it (discovery), which says nothing of the controller.
         client.wait(lambda: client.table_state is not None, SERVER_TIMEOUT,
-                    "the rotary_table node is in the graph but none of its states reached this command", rig_.alive)
+                    "the rotary_table node is in the graph but none of its states reached this command", rig_.alive,
+                    interval=CHECK_POLL_S)
         try:
             client.wait(lambda: client.table_state.connected, TABLE_TIMEOUT,
-                        f"table not responding on {rig_.table_port}", rig_.alive)
+                        f"table not responding on {rig_.table_port}", rig_.alive, interval=CHECK_POLL_S)
         except ClientError as exc:
             text = client.table_state.last_error_text or "no answer"
             raise ClientError(f"{exc}; the rotary_table node reports it not connected: {text}") from None
