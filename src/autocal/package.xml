@@ -19,6 +19,7 @@
   <exec_depend>rig_sim</exec_depend>
   <exec_depend>operator_console</exec_depend>
   <exec_depend>std_srvs</exec_depend>
+  <exec_depend>action_msgs</exec_depend>
   <exec_depend>imu_noise</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

@@ -6,7 +6,9 @@ import threading
 import time
 
 import rclpy
+from action_msgs.msg import GoalStatusArray
 from rclpy.action.client import ClientGoalHandle
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -51,6 +53,14 @@ class RigClient:
             "rotate": SafeActionClient(self.node, action.Rotate, "table/rotate"),
             "run_procedure": SafeActionClient(self.node, action.RunProcedure, "calibration/run_procedure"),
         }
+        # Each action's goal statuses (transient local: the latest array reaches a late reader too): a goal whose
+        # answer was lost is still seen there once the server took it (send_goal).
+        self._statuses = {}
+        status_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        for key, client in self.actions.items():
+            self.node.create_subscription(GoalStatusArray, f"{client._action_name}/_action/status",
+                                          lambda msg, key=key: self._on_status(key, msg), status_qos)
         self.stop_client = self.node.create_client(Trigger, "table/stop")
         self.table_state = None
         self.frame = None
@@ -63,6 +73,13 @@ class RigClient:
             self.executor.spin()
         except Exception:  # the context was shut down under the executor
             pass
+
+    def _on_status(self, key, msg):
+        self._statuses[key] = {bytes(s.goal_info.goal_id.uuid): s.status for s in msg.status_list}
+
+    def goal_status(self, name, goal_id):
+        """The goal's latest status on its action's status topic; None while the server shows no such goal."""
+        return self._statuses.get(name, {}).get(bytes(goal_id.uuid))
 
     def _on_state(self, msg):
         self.table_state = msg
@@ -102,19 +119,23 @@ class RigClient:
             if feedback:
                 feedback(message.feedback)
         future = client.send_goal_async(goal, feedback_callback=on_feedback, goal_uuid=goal_id)
-        self.wait(lambda: future.done() or running.is_set(), timeout, f"{name}: the goal was not answered", alive,
+
+        def taken():
+            return running.is_set() or self.goal_status(name, goal_id) is not None
+        self.wait(lambda: future.done() or taken(), timeout, f"{name}: the goal was not answered", alive,
                   interval=0.01)
         if not future.done():
-            # Feedback of this goal, but no answer yet: give the answer a moment (it may just be behind).
+            # The goal runs (its feedback or status comes) but no answer yet: give the answer a moment.
             deadline = time.monotonic() + GOAL_ANSWER_GRACE_S
             while not future.done() and time.monotonic() < deadline:
                 alive()
                 time.sleep(0.05)
         if not future.done():
-            # The server runs the goal (its feedback comes) but its answer never came: seen with two rigs
-            # in one domain, 1 run in 4 (tests/test_lab_rigs.py). Most likely Fast DDS dropped the service
-            # response, sent before the server had matched this client's response reader. The goal is
-            # accepted: its result is asked for by its id.
+            # The server took the goal (its feedback, or its status on the action's status topic, says so) but
+            # its answer never came: seen with two rigs in one domain, 1 run in 4 (tests/test_lab_rigs.py), and
+            # for a home goal that ended before its first feedback reached a command just started (the suite's
+            # soak). Fast DDS dropped the service response, sent before the server had matched this client's
+            # response reader. The goal is accepted: its result is asked for by its id.
             response = client._action_type.Impl.SendGoalService.Response(accepted=True)
             return ClientGoalHandle(client, goal_id, response)
         handle = future.result()
