@@ -26,7 +26,7 @@ from ament_index_python.packages import get_package_prefix, get_package_share_di
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "tests"))
 from autocal_core import calibration as calibration_file  # noqa: E402
 from calib_solver import observations  # noqa: E402
-from calib_solver.report import truth_errors  # noqa: E402
+from calib_solver.report import shared_axes, truth_z  # noqa: E402
 from rostest_support import processes_mentioning, scratch_directory  # noqa: E402
 
 # Faults per frame (sensor link) and per reply (controller): rare, as on a bad cable, but
@@ -82,12 +82,11 @@ def _check_files(run):
 
 
 def _truth_check(run):
+    from autocal_core.layout import load_layout
     cal = calibration_file.load(run / "calibration.yaml")
     truth = yaml.safe_load((run / "sim_truth.yaml").read_text())
-    z = []
-    for name, triad in cal.triads.items():
-        z += [abs(e["error"] / e["sigma"]) for e in truth_errors(triad, truth["triads"][name]["matrix"])
-              if e["sigma"] > 0]
+    # Each physical estimate once: gyro_hi's x and z axes are gyro_lo's channels (64 of the 72 parameters).
+    z = truth_z(cal, truth["triads"], shared_axes(load_layout(truth["layout"])))
     beyond = sum(v > 3.0 for v in z)
     return beyond <= 2 and max(z) <= 4.5, f"{beyond} of {len(z)} parameters beyond 3 sigma, largest {max(z):.2f}"
 

@@ -110,14 +110,19 @@ def test_short_procedure_end_to_end_matches_ground_truth_and_replays_offline_fro
     assert averaging and "acc1.z" in averaging[-1].live_names
     assert all(f.remaining >= 0 for f in rig.client.feedback)
 
-    # The calibration agrees with the simulator's truth within 3 sigma of its own uncertainties: of the 72
-    # matrix elements (6 triads x 12) 0.2 lie beyond 3 sigma by chance, so at most 2 may, none beyond 4.5
+    # The calibration agrees with the simulator's truth within 3 sigma of its own uncertainties: of the 64
+    # independent matrix elements (6 triads x 12, less the rows of gyro_hi's x and z axes, which read gyro_lo's
+    # channels and nearly copy its rows) 0.2 lie beyond 3 sigma by chance, so at most 2 may, none beyond 4.5
     # sigma, and the spread of error/sigma must be that of honest sigmas (neither far too small nor too big).
+    from autocal_core.layout import load_layout
+    from calib_solver.report import shared_axes
     calibration = calibration_module.load(run / "calibration.yaml")
     truth = yaml.safe_load((rig.tmp / "truth.yaml").read_text())["triads"]
+    shared = shared_axes(load_layout(LAYOUT))
     z = np.concatenate([((np.asarray(t.matrix) - np.asarray(truth[name]["matrix"]))
-                         / np.asarray(t.fit["matrix_sigma"])).ravel() for name, t in calibration.triads.items()])
-    assert z.size == 72
+                         / np.asarray(t.fit["matrix_sigma"]))[[i for i in range(3) if (name, i) not in shared]]
+                        .ravel() for name, t in calibration.triads.items()])
+    assert z.size == 64
     assert np.sum(np.abs(z) > 3) <= 2 and np.all(np.abs(z) <= 4.5), np.round(z, 2)
     assert 0.2 < np.mean(z ** 2) < 2.0, np.mean(z ** 2)
 

@@ -18,10 +18,16 @@ SHORT = ROOT / "src" / "calib_sequencer" / "procedures" / "short.yaml"
 
 
 def _z_scores(run):
+    """error / sigma of the correction matrix's elements, each physical estimate once: the rows of gyro_hi's x
+    and z axes (gyro_lo's channels, calib_solver.report.shared_axes) are left out, 64 of the 72 elements."""
+    from autocal_core.layout import load_layout
+    from calib_solver.report import shared_axes
     calibration = calibration_file.load(run / "calibration.yaml")
-    truth = yaml.safe_load((run / "sim_truth.yaml").read_text())["triads"]
+    data = yaml.safe_load((run / "sim_truth.yaml").read_text())
+    truth, shared = data["triads"], shared_axes(load_layout(data["layout"]))
     return np.concatenate([((np.asarray(t.matrix) - np.asarray(truth[name]["matrix"]))
-                            / np.asarray(t.fit["matrix_sigma"])).ravel() for name, t in calibration.triads.items()])
+                            / np.asarray(t.fit["matrix_sigma"]))[[i for i in range(3) if (name, i) not in shared]]
+                           .ravel() for name, t in calibration.triads.items()])
 
 
 def test_two_rigs_in_one_domain_calibrate_at_once_without_crosstalk(tmp_path, pg_url):
@@ -58,7 +64,7 @@ def test_two_rigs_in_one_domain_calibrate_at_once_without_crosstalk(tmp_path, pg
         assert f"/{name}/rotary_table" in metadata["parameters"]
         # Its calibration is that of its own simulated unit (its seed): the truth rule of the suite.
         z = _z_scores(run)
-        assert z.size == 72 and np.sum(np.abs(z) > 3) <= 2 and np.all(np.abs(z) <= 4.5), np.round(z, 2)
+        assert z.size == 64 and np.sum(np.abs(z) > 3) <= 2 and np.all(np.abs(z) <= 4.5), np.round(z, 2)
 
     # One store, both calibrations, each under its unit with its rig's name and its own run.
     from autocal_store.store import Store

@@ -3,7 +3,8 @@
 The frames come from the simulated unit (error model, firmware chain, quantisation) over a six-position set, go
 through the bridge's decoder (which drops what it can prove damaged: non-finite values, bad counters) and are
 averaged by calib_sequencer.window.evaluate as a run and its replay do. The calibration from flipped frames must
-keep the truth rule of bench/soak.py (at most 2 of 72 parameters beyond 3 sigma, none beyond 4.5), and the rule
+keep the truth rule of bench/soak.py (at most 2 of 64 parameters beyond 3 sigma, none beyond 4.5; gyro_hi's
+x and z axes, gyro_lo's channels, counted once), and the rule
 must never leave out a frame of a clean run.
 """
 
@@ -17,7 +18,7 @@ from autocal_core.layout import load_layout
 from calib_sequencer import plan as plan_module
 from calib_sequencer import window as window_module
 from calib_solver.estimator import solve
-from calib_solver.report import truth_errors
+from calib_solver.report import shared_axes, truth_errors, truth_z
 from calib_solver.synthetic import GYRO_TURNS, SIX_POSES
 from imu_bridge.decoder import FrameDecoder
 from rig_sim.error_model import load_error_model
@@ -136,12 +137,11 @@ def truth_rule(model, obs):
     try:
         calibration = solve(obs)
     except (ValueError, np.linalg.LinAlgError):     # observations far off the model (the solver refuses them)
-        return False, 72, np.inf
-    truth = model.truth_triads()
-    z = [abs(e["error"] / e["sigma"]) if e["sigma"] > 0 else np.inf for name, triad in calibration.triads.items()
-         for e in truth_errors(triad, truth[name]["matrix"])]
+        return False, 64, np.inf
+    # Each physical estimate once: gyro_hi's x and z axes are gyro_lo's channels (64 of the 72 parameters).
+    z = truth_z(calibration, model.truth_triads(), shared_axes(LAYOUT))
     beyond = sum(not v <= 3.0 for v in z)
-    assert len(z) == 72
+    assert len(z) == 64
     return beyond <= 2 and max(z) <= 4.5, beyond, max(z)
 
 
@@ -176,7 +176,7 @@ def test_bytes_flipped_inside_finite_values_are_left_out_and_the_calibration_kee
     clean_estimate, _ = parameters(clean)
     assert np.max(np.abs(estimate - clean_estimate) / sigma) < 0.5
     ok, beyond, largest = truth_rule(model, obs)
-    assert ok, f"{beyond} of 72 parameters beyond 3 sigma, largest {largest:.2f} sigma"
+    assert ok, f"{beyond} of 64 parameters beyond 3 sigma, largest {largest:.2f} sigma"
     # The same frames averaged without the rule: the damage reaches the calibration (the test can fail).
     plain_mean(monkeypatch)
     plain, none_left_out = observations(windows, frames)
@@ -202,7 +202,7 @@ def test_the_rule_leaves_out_no_frame_of_a_clean_run(plan, seed, monkeypatch):
         [(o.raw.tolist(), o.sem.tolist(), o.temperature) for o in plain]
     if plan is six_position_plan:    # whole paired turns: Earth rate cancels, the truth rule is the solver's
         ok, beyond, largest = truth_rule(model, obs)
-        assert ok, f"{beyond} of 72 parameters beyond 3 sigma, largest {largest:.2f} sigma"
+        assert ok, f"{beyond} of 64 parameters beyond 3 sigma, largest {largest:.2f} sigma"
 
 
 def test_honest_correlated_noise_never_reaches_the_threshold():

@@ -5,6 +5,7 @@ from __future__ import annotations
 import base64
 import html
 import io
+import math
 import pathlib
 
 import numpy as np
@@ -239,12 +240,36 @@ def truth_errors(triad, truth_matrix) -> list:
     sig_b = _array(fit.get("bias_sigma"), 3)
     sig_s = _array(fit.get("scale_sigma"), 3)
     sig_m = _array(fit.get("misalignment_sigma"), (3, 3))
-    entries = [(f"bias {a} [{triad.units}]", e_bias[i], t_bias[i], sig_b[i], 1.0) for i, a in enumerate("xyz")]
-    entries += [(f"scale {a}", e_scale[i], t_scale[i], sig_s[i], 1.0) for i, a in enumerate("xyz")]
-    entries += [(f"misalignment {'xyz'[i]}{'xyz'[j]} [mrad]", e_mis[i, j], t_mis[i, j], sig_m[i, j], 1e3)
+    entries = [(f"bias {a} [{triad.units}]", e_bias[i], t_bias[i], sig_b[i], 1.0, i) for i, a in enumerate("xyz")]
+    entries += [(f"scale {a}", e_scale[i], t_scale[i], sig_s[i], 1.0, i) for i, a in enumerate("xyz")]
+    entries += [(f"misalignment {'xyz'[i]}{'xyz'[j]} [mrad]", e_mis[i, j], t_mis[i, j], sig_m[i, j], 1e3, i)
                 for i in range(3) for j in range(3) if i != j]
     return [{"parameter": label, "estimate": float(est), "truth": float(tru), "error": float(est - tru),
-             "sigma": float(sig), "scale": k} for label, est, tru, sig, k in entries]
+             "sigma": float(sig), "scale": k, "axis": axis} for label, est, tru, sig, k, axis in entries]
+
+
+def truth_z(calibration: Calibration, truth_triads, shared=frozenset()) -> list:
+    """|error| / sigma of every parameter of every triad against the truth (truth_triads: name -> {matrix}),
+    the axes in `shared` (shared_axes of the layout) left out: each physical estimate once. A parameter without
+    a sigma counts as infinitely far."""
+    return [abs(e["error"] / e["sigma"]) if e["sigma"] > 0 else math.inf
+            for name, triad in calibration.triads.items()
+            for e in truth_errors(triad, truth_triads[name]["matrix"]) if (name, e["axis"]) not in shared]
+
+
+def shared_axes(layout) -> set:
+    """(triad, axis index) of every triad axis that reads the same channel as that axis of an earlier triad of
+    the layout (scc4: gyro_hi's x and z, which are gyro_lo's gyro1 and gyro4). That axis's parameters (its row
+    of the matrix: bias, scale, misalignment) are near copies of the earlier triad's (they differ by the third
+    channel's small share): a rule that counts estimates beyond k sigma counts each of them once."""
+    seen, shared = set(), set()
+    for name, triad in layout.triads.items():
+        for axis, index in enumerate(triad.indices):
+            key = (triad.kind, axis, index)
+            if key in seen:
+                shared.add((name, axis))
+            seen.add(key)
+    return shared
 
 
 def truth_table(calibration: Calibration, truth_file) -> str:
