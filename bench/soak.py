@@ -2,7 +2,8 @@
 
 Each run of `autocal calibrate --sim --procedure short.yaml` must end one of two ways:
   - success: exit 0 and the calibration within 3 sigma of the simulator's truth (at most 2 of the
-    72 parameters beyond 3 sigma, as chance allows: 0.2 expected; none beyond 4.5 sigma), or
+    64 independent parameters beyond 3 sigma, as chance allows: 0.2 expected; none beyond 4.5 sigma;
+    the 72 less gyro_hi's x and z axes, which read gyro_lo's channels), or
   - a clear failure: a non-zero exit with a one-line reason (no traceback) and the table at rest
     at the end of the recording (when there is one);
 and in both cases no process of the run left behind and every file of the run directory readable
