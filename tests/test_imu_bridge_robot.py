@@ -98,9 +98,13 @@ def test_remapped_bridge_takes_a_new_calibration_live_without_losing_a_frame(nod
     finally:
         writer.stop()
     assert bridge.alive()
-    wait_for(lambda: len(listener.get("/robot/imu/imu1/data_raw")) >= len(listener.get("/robot/imu/raw_frame"))
-             and len(listener.get("/imu/data")) >= len(listener.get("/robot/imu/imu1/data_raw")), 30,
-             message="the last messages")
+
+    def last_frame_everywhere():
+        # The writer has stopped: the bridge's last frame reached all three streams (counts would not tell: the
+        # three subscriptions matched the bridge's publishers at different moments, so their first messages differ).
+        lasts = [listener.get(topic) for topic in ("/imu/data", "/robot/imu/imu1/data_raw", "/robot/imu/raw_frame")]
+        return all(lasts) and len({_stamp(messages[-1]) for messages in lasts}) == 1
+    wait_for(last_frame_everywhere, 30, message="the last frame on every stream")
     listener.close()
 
     calibrated, raw = listener.get("/imu/data"), listener.get("/robot/imu/imu1/data_raw")
@@ -114,13 +118,15 @@ def test_remapped_bridge_takes_a_new_calibration_live_without_losing_a_frame(nod
     assert np.all(np.diff(stamps) > 0), np.diff(stamps).min()
     late = max(_stamp(f) - (f.receive_stamp.sec * 1_000_000_000 + f.receive_stamp.nanosec) for f in frames)
     assert late < 100_000, late
-    # The calibrated stream has exactly the raw stream's samples from its first message on.
+    # The calibrated stream has exactly the raw stream's samples from the first one both have (each subscription
+    # gets its publisher's messages from its own match on).
     raw_by_stamp = {_stamp(m): m for m in raw}
-    assert set(stamps) == {s for s in raw_by_stamp if s >= stamps[0]}
+    both = max(stamps[0], min(raw_by_stamp))
+    assert {s for s in stamps if s >= both} == {s for s in raw_by_stamp if s >= both}
     assert len(stamps) == len(set(stamps))
     # REP-145 and SI: orientation unknown (-1), m/s^2 and rad/s, the frame id of the parameter.
     biases = []
-    for msg in calibrated:
+    for msg in (m for m in calibrated if _stamp(m) >= both):
         assert msg.orientation_covariance[0] == -1.0 and msg.header.frame_id == "base_imu"
         source = raw_by_stamp[_stamp(msg)]
         a_raw = np.array([source.linear_acceleration.x, source.linear_acceleration.y, source.linear_acceleration.z]) / G
