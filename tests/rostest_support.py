@@ -159,6 +159,28 @@ class NodeProcess:
         self.close()
 
 
+class Spinning:
+    """Nodes spun by a multi-threaded executor in a thread of its own (a test's server and client side by side);
+    close() shuts the executor down. Use as a context manager."""
+
+    def __init__(self, context, *nodes, threads=4):
+        from rclpy.executors import MultiThreadedExecutor
+        self.executor = MultiThreadedExecutor(num_threads=threads, context=context)
+        for node in nodes:
+            self.executor.add_node(node)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+
+    def close(self, timeout=5.0):
+        self.executor.shutdown(timeout_sec=timeout)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *_):
+        self.close()
+
+
 def processes_mentioning(text):
     """Pids of live processes whose command line contains text (the run's scratch directory)."""
     found = []

@@ -13,11 +13,10 @@ import threading
 from calib_interfaces.action import Home
 from rclpy.action import ActionServer, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 
 from autocal.client import ClientError, RigClient
-from rostest_support import wait_for
+from rostest_support import Spinning, wait_for
 
 
 class _Server:
@@ -31,9 +30,7 @@ class _Server:
         group = ReentrantCallbackGroup()
         self.server = ActionServer(self.node, Home, "table/home", self._execute, goal_callback=self._goal,
                                    callback_group=group)
-        self.executor = MultiThreadedExecutor(num_threads=3, context=context)
-        self.executor.add_node(self.node)
-        threading.Thread(target=self.executor.spin, daemon=True).start()
+        self.spinning = Spinning(context, self.node, threads=3)
 
     def _goal(self, _request):
         self.release.wait(30)
@@ -46,7 +43,7 @@ class _Server:
 
     def close(self):
         self.release.set()
-        self.executor.shutdown(timeout_sec=5)
+        self.spinning.close()
         self.server.destroy()
         self.node.destroy_node()
 

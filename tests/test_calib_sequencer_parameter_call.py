@@ -4,11 +4,11 @@ of them is taken (a server not yet matched with a new client drops its answer; s
 import threading
 
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
 from calib_sequencer import parameters
+from rostest_support import Spinning
 
 
 def test_a_lost_answer_is_asked_again_and_the_first_answer_of_any_request_is_taken(ros_context):
@@ -29,11 +29,7 @@ def test_a_lost_answer_is_asked_again_and_the_first_answer_of_any_request_is_tak
     group = ReentrantCallbackGroup()
     server = server_node.create_service(Trigger, "parameter_call_test", answer, callback_group=group)
     client = client_node.create_client(Trigger, "parameter_call_test", callback_group=group)
-    executor = MultiThreadedExecutor(num_threads=4, context=ros_context)
-    executor.add_node(server_node)
-    executor.add_node(client_node)
-    spinner = threading.Thread(target=executor.spin, daemon=True)
-    spinner.start()
+    spinning = Spinning(ros_context, server_node, client_node)
     try:
         response = parameters.call(client, Trigger.Request(), 30.0, attempts=(0.05,))
         assert response is not None and response.message == "answer 2"
@@ -43,7 +39,7 @@ def test_a_lost_answer_is_asked_again_and_the_first_answer_of_any_request_is_tak
     finally:
         release.set()
         first_done.wait(10)     # the late answer is sent before the nodes go
-        executor.shutdown(timeout_sec=5)
+        spinning.close()
         client_node.destroy_client(client)
         server_node.destroy_service(server)
         client_node.destroy_node()

@@ -11,11 +11,10 @@ import threading
 from calib_interfaces.action import Home
 from rclpy.action import ActionServer
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 
 from autocal_core.actions import SafeActionClient
-from rostest_support import wait_for
+from rostest_support import Spinning
 
 
 def test_every_goal_sent_from_another_thread_is_answered(ros_context):
@@ -28,11 +27,7 @@ def test_every_goal_sent_from_another_thread_is_answered(ros_context):
     group = ReentrantCallbackGroup()
     server = ActionServer(server_node, Home, "safe_action_test/home", execute, callback_group=group)
     client = SafeActionClient(client_node, Home, "safe_action_test/home", callback_group=group)
-    executor = MultiThreadedExecutor(num_threads=4, context=ros_context)
-    executor.add_node(server_node)
-    executor.add_node(client_node)
-    spinner = threading.Thread(target=executor.spin, daemon=True)
-    spinner.start()
+    spinning = Spinning(ros_context, server_node, client_node)
     try:
         assert client.wait_for_server(timeout_sec=30)
         # One goal after the other, as a run sends them (the server's request queue holds 10), each
@@ -43,7 +38,7 @@ def test_every_goal_sent_from_another_thread_is_answered(ros_context):
                 lambda future: future.result().accepted and accepted.set())
             assert accepted.wait(10), f"goal {n}: no answer within 10 s"
     finally:
-        executor.shutdown(timeout_sec=5)
+        spinning.close()
         client.destroy()
         server.destroy()
         client_node.destroy_node()
