@@ -5,29 +5,20 @@ The console runs as its process; this test's node plays two rigs' tables (the ro
 console after that rig's last publish here.
 """
 
-import json
 import pathlib
 import time
-import urllib.error
-import urllib.request
 
 from ament_index_python.packages import get_package_share_directory
 
 from rostest_support import wait_for
+from test_operator_console_browser import request as console_request
 
 LAYOUT = pathlib.Path(get_package_share_directory("autocal_core"), "layouts", "scc4.yaml")
 CLIENT = {"X-Console-Client": "rig-switch-test"}
 
 
 def request(url, method="GET", body=None):
-    data = None if body is None else json.dumps(body).encode()
-    req = urllib.request.Request(url, data=data, method=method, headers={
-        **({"Content-Type": "application/json"} if body is not None else {}), **CLIENT})
-    try:
-        with urllib.request.urlopen(req, timeout=10) as response:
-            return response.status, json.loads(response.read() or b"null")
-    except urllib.error.HTTPError as exc:
-        return exc.code, json.loads(exc.read() or b"null")
+    return console_request(url, method, body, CLIENT)
 
 
 class FakeTable:
