@@ -168,8 +168,10 @@ def main():
         model = load_error_model(model_file, layout, seed=seed)
         triads, truth = simulate(plan, limits, layout, model, options, seed, proc.latitude, proc.heading or 0.0)
         run_z = []
+        # Each triad predicted for its module as the fit found it mounted (scc4's acc2-acc4 are turned).
+        mounted = design.as_mounted(predicted, triads, plan, layout, noise, options)
         for name, fitted in triads.items():
-            pred = {e["parameter"]: e["sigma"] for e in truth_errors(predicted[name], truth[name])}
+            pred = {e["parameter"]: e["sigma"] for e in truth_errors(mounted[name], truth[name])}
             for entry in truth_errors(fitted, truth[name]):
                 sigma_p = pred[entry["parameter"]]
                 z = entry["error"] / sigma_p

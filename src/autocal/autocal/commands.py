@@ -477,17 +477,16 @@ class _Prediction:
             self._outcome = exc
 
     def table(self, calibration):
-        """Predicted beside achieved (calib_sequencer.design.table); UserError when it cannot be predicted."""
+        """Predicted beside achieved (autocal.planning.comparison); UserError when it cannot be predicted."""
         from autocal import planning
-        from calib_sequencer import design
         self.start()
         self._thread.join()
         if isinstance(self._outcome, planning.PlanningError):
             raise UserError(str(self._outcome))
         if isinstance(self._outcome, BaseException):
             raise self._outcome
-        predicted, _, layout = self._outcome
-        return design.table(predicted, calibration.triads, layout)
+        plan, _, params, _, _ = self._inputs
+        return planning.comparison(plan, self._outcome, params, calibration)
 
 
 def _report_prediction(result, rig_, prediction, cal):

@@ -67,11 +67,14 @@ def prediction_text(plan, layout_path, params, noise_file=None, params_file="rig
     return design.text(predicted, noise, layout)
 
 
-def comparison_text(plan, layout_path, params, calibration, params_file="rig file"):
-    """Predicted beside achieved 1-sigma of a finished calibration."""
+def comparison(plan, predicted, params, calibration):
+    """Predicted (`predict`'s outcome: predicted, noise, layout) beside achieved 1-sigma, each triad predicted
+    for its module as the fit found it mounted (calib_sequencer.design.as_mounted)."""
     from calib_sequencer import design
-    predicted, _, layout = predict(plan, layout_path, params, None, params_file)
-    return design.table(predicted, calibration.triads, layout)
+    predicted, noise, layout = predicted
+    mounted = design.as_mounted(predicted, calibration.triads, plan, layout, noise,
+                                solve_options(plan.procedure, params))
+    return design.table(mounted, calibration.triads, layout)
 
 
 def _like_procedure(name, limits, timing):

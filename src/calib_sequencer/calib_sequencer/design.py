@@ -59,6 +59,26 @@ def predict(plan, layout, noise, options=SolveOptions()):
     return out
 
 
+def as_mounted(predicted, achieved, plan, layout, noise, options=SolveOptions()):
+    """The prediction of each triad for its module as the run found it mounted (the achieved fit's nominal
+    axes; the layout does not say how a module sits on the board).
+
+    `predict` assumes raw axis i reads true axis i. A module turned on the board (scc4's acc2, acc3, acc4 on
+    the simulated unit) has raw x reading true y, say, and a procedure that determines true y worse than true x
+    (short.yaml) then determines that raw axis's parameters worse: compared axis by axis, the prediction of
+    the unturned module was up to 1.8 times off in both directions.
+    """
+    by_kind = windows(plan)
+    out = dict(predicted)
+    for name, triad in predicted.items():
+        if name not in achieved or achieved[name].fit.get("nominal_axes") is None:
+            continue
+        nominal = np.asarray(achieved[name].fit["nominal_axes"], dtype=int)
+        if not np.array_equal(nominal, np.asarray(triad.fit.get("nominal_axes", np.eye(3)), dtype=int)):
+            out[name] = prediction.predict_triad(name, by_kind[layout.triads[name].kind], noise, options, nominal)
+    return out
+
+
 def _fmt(value):
     return f"{value:.3g}" if np.isfinite(value) else "-"
 

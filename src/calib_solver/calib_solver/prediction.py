@@ -254,20 +254,27 @@ class Window:
     force: Optional[np.ndarray] = None
 
 
-def nominal_observations(triad, windows: Sequence[Window], noise: NoiseFigures):
-    """The observations a run would give of an ideal sensor: raw = reference, sem as predicted."""
+def nominal_observations(triad, windows: Sequence[Window], noise: NoiseFigures, nominal=None):
+    """The observations a run would give of an ideal sensor: raw = N reference, sem as predicted.
+
+    N (nominal, estimator.nominal_axes: raw axis i reads true axis j with sign N[i, j]) is the module's
+    mounting, the identity when None. A parameter belongs to a raw axis, and how well a procedure determines
+    it depends on the true direction that axis reads: a module turned on the board gets its own prediction.
+    """
+    mount = np.eye(3) if nominal is None else np.asarray(nominal, dtype=float)
     out = []
     for w in windows:
         ref = np.asarray(w.reference, dtype=float)
-        out.append(Observation(step=w.step, kind=w.kind, triad=triad, reference=ref, raw=ref.copy(),
+        out.append(Observation(step=w.step, kind=w.kind, triad=triad, reference=ref, raw=mount @ ref,
                                samples=noise.window.frames(w.duration_s), duration_s=w.duration_s,
                                sem=noise.sem(triad, w.duration_s), pose=w.pose, speed=w.speed, force=w.force))
     return out
 
 
-def predict_triad(triad, windows, noise, options=SolveOptions()):
-    """The estimator's fit of nominal observations: its 1-sigma is what a run of this design will report."""
-    return solve_triad(triad, nominal_observations(triad, windows, noise), options)
+def predict_triad(triad, windows, noise, options=SolveOptions(), nominal=None):
+    """The estimator's fit of nominal observations: its 1-sigma is what a run of this design will report
+    (for a module mounted as `nominal` says, the identity when None)."""
+    return solve_triad(triad, nominal_observations(triad, windows, noise, nominal), options)
 
 
 def parameter_sigmas(fit, units):
