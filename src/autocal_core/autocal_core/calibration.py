@@ -183,8 +183,15 @@ def save(calibration, path):
     return path
 
 
-def _matrix(value, rows, cols, where):
-    """rows x cols plain numbers (lists of lists, as YAML has them), finite; else CalibrationError."""
+# Beyond any correction (a gain of a million, an offset of a million g or deg/s: a layout's unit wrong by that
+# much is still inside), and small enough that applying it to any float32 reading stays finite.
+VALUE_LIMIT = 1e6
+TEMPERATURE_RANGE_C = (-273.15, 1000.0)
+
+
+def _matrix(value, rows, cols, where, limit=VALUE_LIMIT):
+    """rows x cols plain numbers (lists of lists, as YAML has them), finite, |value| <= limit; else
+    CalibrationError."""
     if not isinstance(value, list) or not all(isinstance(row, list) for row in value) \
             or len({len(row) for row in value}) > 1:
         raise CalibrationError(f"{where}: not a {rows} x {cols} matrix of numbers")
@@ -198,6 +205,8 @@ def _matrix(value, rows, cols, where):
                                        f"(row {i} holds {brief(v)})")
             if finite_number(v) is None:
                 raise CalibrationError(f"{where}: holds a non-finite value ({brief(v)} in row {i})")
+            if abs(v) > limit:
+                raise CalibrationError(f"{where}: {brief(v)} in row {i} (allowed: |value| <= {limit:g})")
     return np.array(value, dtype=float)
 
 
@@ -259,9 +268,10 @@ def loads(text, source="<calibration>"):
             if not isinstance(temperature, dict) or "reference" not in temperature or "coefficient" not in temperature:
                 raise CalibrationError(f"{where}.temperature: expected {{reference, coefficient: [3]}}")
             reference = finite_number(temperature["reference"])
-            if reference is None:
+            low, high = TEMPERATURE_RANGE_C
+            if reference is None or not low <= reference <= high:
                 raise CalibrationError(f"{where}.temperature.reference: {brief(temperature['reference'])} "
-                                       f"(allowed: a finite number, degC)")
+                                       f"(allowed: a finite number, degC, {low:g} to {high:g})")
             temperature = {"reference": reference,
                            "coefficient": _matrix([temperature["coefficient"]], 1, 3,
                                                   f"{where}.temperature.coefficient")[0].tolist(),

@@ -33,9 +33,10 @@ extern const cal_triad_t cal_triads[CAL_TRIAD_COUNT];
 
 def c_float(value):
     """A float32 as a C literal that round-trips (%.9g, always with a point or exponent, and f)."""
+    value = float(value)
+    if not np.isfinite(value) or abs(value) > float(np.finfo(np.float32).max):
+        raise CalibrationError(f"constant {value!r}: not finite as a float32, cannot be a firmware constant")
     value = float(np.float32(value))
-    if not np.isfinite(value):
-        raise CalibrationError(f"constant {value!r}: not finite, cannot be a firmware constant")
     text = "%.9g" % value
     if not any(c in text for c in ".e"):
         text += ".0"
