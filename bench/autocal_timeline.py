@@ -2,7 +2,7 @@
 
 Runs the command in this process with its phases wrapped by time marks (plan check, store, node start, the
 ROS client, the ports, the hardware check, the goal, the result, the report, the client's close, each node's
-exit, the certificate, the store), printed to stderr as `TL <s> <phase>`; the command's own output follows.
+exit, the certificate, the store), printed to stderr as `TL <s> cpu <s> <phase>` (the command's own CPU); the command's own output follows.
 The nodes' first log lines (the run directory's logs/) give their side.
 
     source tools/env.sh && python bench/autocal_timeline.py calibrate --sim --procedure F [--out DIR] [...]
@@ -17,7 +17,8 @@ START = time.time()
 
 
 def mark(text):
-    print(f"TL {time.time() - START:7.3f} {text}", file=sys.stderr, flush=True)
+    """Wall seconds since the start, this process's CPU seconds (all its threads), the phase."""
+    print(f"TL {time.time() - START:7.3f} cpu {time.process_time():6.3f} {text}", file=sys.stderr, flush=True)
 
 
 def wrap(owner, name):
