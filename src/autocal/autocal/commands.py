@@ -486,7 +486,10 @@ class _Prediction:
         if isinstance(self._outcome, BaseException):
             raise self._outcome
         plan, _, params, _, _ = self._inputs
-        return planning.comparison(plan, self._outcome, params, calibration)
+        try:
+            return planning.comparison(plan, self._outcome, params, calibration)
+        except planning.PlanningError as exc:
+            raise UserError(str(exc)) from None
 
 
 def _report_prediction(result, rig_, prediction, cal):

@@ -71,9 +71,13 @@ def comparison(plan, predicted, params, calibration):
     """Predicted (`predict`'s outcome: predicted, noise, layout) beside achieved 1-sigma, each triad predicted
     for its module as the fit found it mounted (calib_sequencer.design.as_mounted)."""
     from calib_sequencer import design
+    from calib_solver.estimator import SolveError
     predicted, noise, layout = predicted
-    mounted = design.as_mounted(predicted, calibration.triads, plan, layout, noise,
-                                solve_options(plan.procedure, params))
+    try:
+        mounted = design.as_mounted(predicted, calibration.triads, plan, layout, noise,
+                                    solve_options(plan.procedure, params))
+    except SolveError as exc:
+        raise PlanningError(f"{plan.procedure.source}: no prediction for the modules as mounted: {exc}") from None
     return design.table(mounted, calibration.triads, layout)
 
 
