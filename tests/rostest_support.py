@@ -78,11 +78,12 @@ def wait_for(predicate, timeout, interval=0.02, message="condition", processes=(
 
 
 def call_until_answered(client, request, timeout=30.0, processes=()):
-    """The answer of a service that only reads (GetParameters, say), asked again each second until it comes.
+    """The answer of a service that only reads (GetParameters, say) or does the same when asked twice (setting a
+    parameter to one value, reloading one file, a stop), asked again each second until it comes.
 
     client.service_is_ready() sees the server from this side only: a server that has not yet matched the
     new client's reader sends its answer into the void (seen on a loaded machine: no answer in 30 s). Asking
-    a read-only service again changes nothing; a late first answer is as good as the next.
+    such a service again changes nothing; a late first answer is as good as the next.
     """
     deadline = time.monotonic() + timeout
     while True:

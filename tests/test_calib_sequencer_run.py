@@ -11,8 +11,9 @@ import yaml
 from action_msgs.msg import GoalStatus
 from ament_index_python.packages import get_package_share_directory
 
+from autocal.client import RigClient
 from rostest_support import wait_for
-from test_calib_sequencer_support import RunClient, trigger
+from test_calib_sequencer_support import RunClient
 
 PROCEDURES = pathlib.Path(get_package_share_directory("calib_sequencer"), "procedures")
 LAYOUT = pathlib.Path(get_package_share_directory("autocal_core"), "layouts", "scc4.yaml")
@@ -333,7 +334,13 @@ def test_a_sequencer_killed_mid_run_leaves_a_recoverable_bag(rig_factory):
     killed_at = time.time_ns()
     rig.sequencer.process.send_signal(signal.SIGKILL)
     rig.sequencer.process.wait(10)
-    trigger(rig.client.node, "table/stop")            # the sequencer is gone: stop the table ourselves
+    # The sequencer is gone: stop the table ourselves, as `autocal table stop` does (a client just made).
+    stopper = RigClient(name="test_stopper")
+    try:
+        answer = stopper.stop_table(timeout=10.0)
+    finally:
+        stopper.close()
+    assert answer is not None and answer.success, answer
     bag = runs[0] / "bag"
     count = recover(bag)
     assert count > 100

@@ -10,7 +10,6 @@ from autocal_core.actions import SafeActionClient
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from std_srvs.srv import Trigger
 
 
 class RunClient:
@@ -72,9 +71,3 @@ def wait_future(future, timeout, what):
         time.sleep(0.02)
     return future.result()
 
-
-def trigger(node, name, timeout=5.0):
-    client = node.create_client(Trigger, name)
-    if not client.wait_for_service(timeout_sec=timeout):
-        raise TimeoutError(f"{name} did not appear")
-    return wait_future(client.call_async(Trigger.Request()), timeout, name)

@@ -21,7 +21,7 @@ from std_srvs.srv import Trigger
 from autocal_core.layout import load_layout
 from imu_bridge.testing import PseudoTerminal
 from imu_bridge_listener import Listener, Writer
-from rostest_support import ROOT, wait_for
+from rostest_support import ROOT, call_until_answered, wait_for
 
 SCC4 = load_layout(ROOT / "src/autocal_core/layouts/scc4.yaml")
 G, RAD = 9.80665, math.pi / 180
@@ -51,10 +51,9 @@ def start_bridge(node_processes, pty, *args):
 
 
 def _call(node, client, request, timeout=30.0):
+    """A call of a client just made: asked again until answered (both services here do the same when asked twice)."""
     assert client.wait_for_service(timeout_sec=timeout), client.srv_name
-    future = client.call_async(request)
-    wait_for(future.done, timeout, message=f"an answer of {client.srv_name}")
-    return future.result()
+    return call_until_answered(client, request, timeout)
 
 
 def _set_calibration(node, path):

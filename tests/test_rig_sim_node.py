@@ -15,7 +15,7 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-from rostest_support import wait_for
+from rostest_support import call_until_answered, wait_for
 from rig_sim.rig import RigOptions, SimulatedRig
 
 
@@ -81,9 +81,10 @@ def test_table_fault_changes_while_running(node_processes, tmp_path, ros_context
         wait_for(client.service_is_ready, 60, message="/rig_sim/set_parameters")
 
         def set_fault(mode):
+            # Setting one value twice is setting it once: asked again until answered (a client just made).
             value = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=mode)
-            future = client.call_async(SetParameters.Request(parameters=[Parameter(name="table_fault", value=value)]))
-            return wait_for(future.result, 30, message="set_parameters").results[0]
+            request = SetParameters.Request(parameters=[Parameter(name="table_fault", value=value)])
+            return call_until_answered(client, request, 30).results[0]
 
         with serial.Serial(str(table), 19200, rtscts=True, timeout=0.5) as port:
             assert set_fault("no_reply").successful

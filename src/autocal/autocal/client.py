@@ -23,6 +23,8 @@ from calib_interfaces.msg import RawFrame, TableState
 GOAL_ANSWER_GRACE_S = 3.0
 # How long the client's node and DDS participant may take to end, s (close()).
 CLOSE_TIMEOUT_S = 5.0
+# A stop without an answer is asked again after this long (a second AB is harmless; a lost answer is not).
+STOP_ASK_AGAIN_S = 1.0
 
 
 class ClientError(RuntimeError):
@@ -149,14 +151,25 @@ class RigClient:
         return future.result().result
 
     def stop_table(self, timeout=3.0):
-        """The big red button: table/stop (AB on the wire). Returns the service's answer or None."""
+        """The big red button: table/stop (AB on the wire). Returns the service's answer or None.
+
+        Asked again every STOP_ASK_AGAIN_S s until an answer comes: Fast DDS drops a service response sent
+        before the server has matched this client's response reader, and a command just started asks at
+        once (seen in the suite's soak: the table stopped, its answer never came). Every ask is an AB.
+        """
         if not self.stop_client.wait_for_service(timeout_sec=timeout):
             return None
-        future = self.stop_client.call_async(Trigger.Request())
         deadline = time.monotonic() + timeout
-        while not future.done() and time.monotonic() < deadline:
-            time.sleep(0.01)
-        return future.result() if future.done() else None
+        futures = []
+        while time.monotonic() < deadline:
+            futures.append(self.stop_client.call_async(Trigger.Request()))
+            again = min(deadline, time.monotonic() + STOP_ASK_AGAIN_S)
+            while time.monotonic() < again:
+                answered = next((f for f in futures if f.done()), None)
+                if answered is not None:
+                    return answered.result()
+                time.sleep(0.01)
+        return None
 
     def close(self, timeout=CLOSE_TIMEOUT_S):
         """Ends the node and its DDS participant; True when that finished within `timeout` s (0: starts it and
