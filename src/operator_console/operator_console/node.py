@@ -72,7 +72,7 @@ class RigLink:
                         "rotate": ActionClient(node, Rotate, name("table/rotate")),
                         "run_procedure": ActionClient(node, RunProcedure, name("calibration/run_procedure"))}
         self.params_client = node.create_client(GetParameters, name("rotary_table/get_parameters"))
-        self.limits_pending = False
+        self.limits_asked = None     # the future of the limits' question not yet answered
         self.frame_reader = FrameReader()
         self.frames = None
         self.subscriptions = [
@@ -239,16 +239,24 @@ class ConsoleNode(Node):
         return {"shown": rigs.name_of(namespace), "rigs": self.rig_list()}
 
     def _ask_limits(self):
-        """The table node's own limits (its parameters), asked until it answers, then now and then again."""
+        """The table node's own limits (its parameters), asked until it answers, then now and then again.
+
+        A question still unanswered at the next tick is dropped and asked again: Fast DDS drops an answer to a
+        client the server has not matched yet (this one is asked as soon as the service is seen), and a
+        dropped answer never completes its future.
+        """
         link = self.link
-        if link.limits_pending or not link.params_client.service_is_ready():
+        if not link.params_client.service_is_ready():
             return
-        link.limits_pending = True
+        if link.limits_asked is not None:
+            link.params_client.remove_pending_request(link.limits_asked)
         names = list(PARAMETER_OF.values())
         future = link.params_client.call_async(GetParameters.Request(names=names))
+        link.limits_asked = future
 
         def done(f):
-            link.limits_pending = False
+            if link.limits_asked is f:
+                link.limits_asked = None
             try:
                 values = {n: parameter_value_to_python(v) for n, v in zip(names, f.result().values)}
                 from calib_sequencer.procedure import table_limits
