@@ -153,23 +153,13 @@ class RigClient:
     def stop_table(self, timeout=3.0):
         """The big red button: table/stop (AB on the wire). Returns the service's answer or None.
 
-        Asked again every STOP_ASK_AGAIN_S s until an answer comes: Fast DDS drops a service response sent
-        before the server has matched this client's response reader, and a command just started asks at
-        once (seen in the suite's soak: the table stopped, its answer never came). Every ask is an AB.
+        Asked again every STOP_ASK_AGAIN_S s until an answer comes (calib_sequencer.parameters.call): Fast DDS
+        drops a service response sent before the server has matched this client's response reader, and a
+        command just started asks at once (seen in the suite's soak: the table stopped, its answer never
+        came). Every ask is an AB.
         """
-        if not self.stop_client.wait_for_service(timeout_sec=timeout):
-            return None
-        deadline = time.monotonic() + timeout
-        futures = []
-        while time.monotonic() < deadline:
-            futures.append(self.stop_client.call_async(Trigger.Request()))
-            again = min(deadline, time.monotonic() + STOP_ASK_AGAIN_S)
-            while time.monotonic() < again:
-                answered = next((f for f in futures if f.done()), None)
-                if answered is not None:
-                    return answered.result()
-                time.sleep(0.01)
-        return None
+        from calib_sequencer.parameters import call
+        return call(self.stop_client, Trigger.Request(), timeout, attempts=(STOP_ASK_AGAIN_S,))
 
     def close(self, timeout=CLOSE_TIMEOUT_S):
         """Ends the node and its DDS participant; True when that finished within `timeout` s (0: starts it and
