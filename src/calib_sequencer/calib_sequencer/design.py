@@ -88,7 +88,8 @@ def text(predicted, noise, layout):
     w = noise.window
     lines = [f"predicted 1-sigma ({noise.source}; frames at {w.frame_rate_hz:g} Hz from {w.internal_rate_hz:g} Hz "
              f"through the firmware's {w.filter_cutoff_hz:g} Hz low-pass: a 5 s window is worth "
-             f"{w.effective_frames(5.0):.0f} of its {w.frames(5.0)} frames)"]
+             f"{w.effective_frames(5.0):.0f} of its {w.frames(5.0)} frames; per raw axis of a module that sits along "
+             f"the unit's axes: a run predicts a turned module again as its fit finds it mounted)"]
     for name, triad in predicted.items():
         units = "g" if layout.triads[name].kind == "accel" else "deg/s"
         rows = prediction.parameter_sigmas(triad.fit, units)
