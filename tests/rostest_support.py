@@ -97,6 +97,25 @@ def call_until_answered(client, request, timeout=30.0, processes=()):
                 raise TimeoutError(f"no answer of {client.srv_name} in {timeout} s") from None
 
 
+def wait_until_answering(node, client, server_node, timeout=30.0, processes=()):
+    """A service client (of node, spinning elsewhere) whose server has matched it: the first answer reaches it.
+
+    client.service_is_ready() sees the server from this side only; a server that answers at once (a refusal)
+    before it has matched the client's response reader sends the answer into the void (seen in the suite's
+    soak: calibration/solve refusing a bad file, no answer in 60 s). Like wait_until_served: a client made
+    after `client` asks the server node's list_parameters (read-only) until answered; its discovery data
+    come after the client's, in order, so by then the server has matched this node's earlier endpoints.
+    """
+    from rcl_interfaces.srv import ListParameters
+    wait_for(client.service_is_ready, timeout, message=client.srv_name, processes=processes)
+    probe = node.create_client(ListParameters, f"{server_node}/list_parameters")
+    try:
+        wait_for(probe.service_is_ready, timeout, message=probe.srv_name, processes=processes)
+        call_until_answered(probe, ListParameters.Request(), timeout, processes)
+    finally:
+        node.destroy_client(probe)
+
+
 def wait_until_served(node, client, name, timeout=30.0):
     """An action server that client (of node, spinning elsewhere) may send a goal to: discovered, and matched
     with this node's endpoints.

@@ -10,7 +10,7 @@ from rclpy.node import Node
 from calib_interfaces.srv import Solve
 from calib_solver import observations, synthetic
 from autocal_core import calibration
-from rostest_support import wait_for
+from rostest_support import wait_for, wait_until_answering
 
 
 @pytest.fixture
@@ -22,7 +22,7 @@ def client(ros_context, node_processes):
     thread = threading.Thread(target=executor.spin, daemon=True)
     thread.start()
     cli = node.create_client(Solve, "calibration/solve")
-    wait_for(cli.service_is_ready, 60, message="calibration/solve", processes=[proc])
+    wait_until_answering(node, cli, "/calib_solver", 60, processes=[proc])
 
     def call(**fields):
         future = cli.call_async(Solve.Request(**fields))
