@@ -11,6 +11,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
+from rostest_support import wait_until_served
+
 
 class RunClient:
     """Sends run_procedure goals and watches the rig's topics, from a private context (no global rclpy state)."""
@@ -38,8 +40,8 @@ class RunClient:
             self.executor.spin_once(timeout_sec=0.05)
 
     def wait_for_server(self, timeout=30.0):
-        if not self.client.wait_for_server(timeout_sec=timeout):
-            raise TimeoutError("calibration/run_procedure did not appear")
+        """The sequencer's action server seen and matched with this client (its answer to a goal reaches it)."""
+        wait_until_served(self.node, self.client, "calibration/run_procedure", timeout)
 
     def send(self, timeout=30.0, **goal):
         """Sends a goal; returns its handle once accepted (or raises)."""
