@@ -77,7 +77,7 @@ class PlannedTable:
                     pieces = motion.plan_move(t, p, v, goal, limits.travel_speed, limits.accel, limits.decel)
                     self.axes[axis].replace_from(t, pieces)
                     arrival = max(arrival, pieces[-1].t0)
-                extra = max(0.0, arrival - (t + (move_time if step.command == "ROTATE" else ps.motion)))
+                extra = max(0.0, arrival - (t + move_time))
                 late += extra
                 move_time += extra
             if step.command == "ROTATE":
@@ -120,7 +120,7 @@ def simulate(plan, limits, layout, error_model, options, seed, latitude=None, he
         if kind == "gyro":
             # The sequencer takes a rotation's reference at the pose the table reports (the plan's is where the
             # previous rotations would have stopped, a few degrees off), as the window opens.
-            pose = tuple(float(table.axes[axis].states(np.asarray([t_open]))[0][0]) for axis in (1, 2))
+            pose = tuple(float(table.axes[axis].base_state(t_open)[0]) for axis in (1, 2))
             if step.reference is None:
                 reference = plan_module.rotation_reference(*pose, *speed, step.time, latitude, heading)
         force = plan_module.mean_specific_force(*pose, *speed, step.time) if kind == "gyro" else None

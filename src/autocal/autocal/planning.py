@@ -67,12 +67,12 @@ def prediction_text(plan, layout_path, params, noise_file=None, params_file="rig
     return design.text(predicted, noise, layout)
 
 
-def comparison(plan, predicted, params, calibration):
-    """Predicted (`predict`'s outcome: predicted, noise, layout) beside achieved 1-sigma, each triad predicted
+def comparison(plan, outcome, params, calibration):
+    """Predicted (`outcome`: predict's predicted, noise, layout) beside achieved 1-sigma, each triad predicted
     for its module as the fit found it mounted (calib_sequencer.design.as_mounted)."""
     from calib_sequencer import design
     from calib_solver.estimator import SolveError
-    predicted, noise, layout = predicted
+    predicted, noise, layout = outcome
     try:
         mounted = design.as_mounted(predicted, calibration.triads, plan, layout, noise,
                                     solve_options(plan.procedure, params))
