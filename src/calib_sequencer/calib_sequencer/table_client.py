@@ -1,7 +1,9 @@
 """The runner's table (calib_sequencer.run.Table) on rotary_table's actions table/home, move_to, rotate and table/stop."""
 
 import threading
+import uuid
 
+from action_msgs.srv import CancelGoal
 from calib_interfaces.action import Home, MoveTo, Rotate
 from std_srvs.srv import Trigger
 
@@ -68,6 +70,9 @@ class _Goal:
             handle.cancel_goal_async().add_done_callback(lambda _: self._notify())
 
 
+ACTIONS = ("table/home", "table/move_to", "table/rotate")
+
+
 class TableClient:
     """Sends the runner's table goals through the node's action clients; notify wakes the waiting run."""
 
@@ -80,11 +85,27 @@ class TableClient:
         self.move_client = SafeActionClient(node, MoveTo, "table/move_to", callback_group=callback_group)
         self.rotate_client = SafeActionClient(node, Rotate, "table/rotate", callback_group=callback_group)
         self.stop_client = node.create_client(Trigger, "table/stop", callback_group=callback_group)
+        # Made after the action clients (see missing): each asks its server to cancel a goal it never had.
+        self.probes = [node.create_client(CancelGoal, f"{name}/_action/cancel_goal", callback_group=callback_group)
+                       for name in ACTIONS]
 
     def missing(self, timeout):
-        for client, name in ((self.home_client, "table/home"), (self.move_client, "table/move_to"),
-                             (self.rotate_client, "table/rotate")):
+        """The first table action not served within timeout s (None when all are): discovered, and matched.
+
+        wait_for_server sees the server from this side only. A server that has not yet matched this node's
+        readers sends its answer into the void: the goal runs on the table, the run never hears it was
+        accepted and aborts (possible for the first HOME right after the graph starts on a loaded machine).
+        A participant's discovery data arrive in order, so a server that has answered the probe made after
+        an action client has matched that client's readers too; the probe (a cancel of an unknown goal, which
+        the server refuses) is asked again until answered (parameters.call).
+        """
+        clients = (self.home_client, self.move_client, self.rotate_client)
+        for client, probe, name in zip(clients, self.probes, ACTIONS):
             if not client.wait_for_server(timeout_sec=timeout):
+                return name
+            request = CancelGoal.Request()
+            request.goal_info.goal_id.uuid = list(uuid.uuid4().bytes)
+            if parameters.call(probe, request, timeout, self.closing) is None:
                 return name
         return None
 
