@@ -29,6 +29,7 @@ from operator_console.server import ConsoleServer
 from operator_console.state import ConsoleState
 
 ANSWER_TIMEOUT_S = 5.0       # a goal's acceptance, the stop service's answer
+STOP_ASK_AGAIN_S = 1.0       # a STOP unanswered this long is asked again (a second AB is harmless)
 DISCOVERY_PERIOD_S = 1.0     # how often the graph is searched for rigs
 PARAMS = (
     Param("bind", "127.0.0.1", "address the page is served on; any but loopback needs the token", read_only=True),
@@ -53,6 +54,52 @@ def _wait(future, timeout):
     done = threading.Event()
     future.add_done_callback(lambda _: done.set())
     return done.wait(timeout)
+
+
+class StopCall:
+    """One STOP: table/stop asked, and asked again (ask_again) while no answer came; done at the first answer.
+
+    Fast DDS drops an answer sent before the server has matched the client's reader (a rig discovered a moment
+    before): the table stopped, the page would say "no answer". A second request's answer then comes.
+    """
+
+    def __init__(self, client):
+        self._client = client
+        self._lock = threading.Lock()
+        self._futures = []
+        self._callbacks = []
+        self.answered = threading.Event()
+        self.ask_again()
+
+    def ask_again(self):
+        future = self._client.call_async(Trigger.Request())
+        with self._lock:
+            self._futures.append(future)
+        future.add_done_callback(self._on_answer)
+
+    def _on_answer(self, _future):
+        with self._lock:
+            if self.answered.is_set():
+                return
+            self.answered.set()
+            callbacks = list(self._callbacks)
+        for callback in callbacks:
+            callback(self)
+
+    def add_done_callback(self, callback):
+        with self._lock:
+            if not self.answered.is_set():
+                self._callbacks.append(callback)
+                return
+        callback(self)
+
+    def asked(self):
+        with self._lock:
+            return len(self._futures)
+
+    def result(self):
+        with self._lock:
+            return next(f for f in self._futures if f.done()).result()
 
 
 class RigLink:
@@ -273,8 +320,9 @@ class ConsoleNode(Node):
     def stop_async(self, body=None):
         """table/stop (AB on the wire) of the rig the body names (`rig`; none: the shown one): any page, any time.
 
-        The request leaves at once; returns (future, rig name), the answer is the future's. A page names
-        the rig it shows, so a STOP pressed just as the console switched still stops the rig the operator saw.
+        The request leaves at once; returns (StopCall, rig name): the caller asks again each STOP_ASK_AGAIN_S
+        while no answer came. A page names the rig it shows, so a STOP pressed just as the console switched
+        still stops the rig the operator saw.
         """
         namespace = self._resolve_rig(body)
         client = self.stop_clients.get(namespace)
@@ -282,7 +330,7 @@ class ConsoleNode(Node):
         if client is None or not client.service_is_ready():   # no waiting here: this runs on the server's loop
             raise ApiError(503, "no_table", f"no {service} service: is the rotary_table node running?",
                            rig=rigs.name_of(namespace))
-        return client.call_async(Trigger.Request()), rigs.name_of(namespace)
+        return StopCall(client), rigs.name_of(namespace)
 
     @staticmethod
     def stop_answer(future, rig=None):
@@ -290,10 +338,13 @@ class ConsoleNode(Node):
         return {"success": bool(answer.success), "message": answer.message, "rig": rig}
 
     def stop(self):
-        future, rig = self.stop_async()
-        if not _wait(future, ANSWER_TIMEOUT_S):
-            raise ApiError(504, "no_answer", f"table/stop did not answer within {ANSWER_TIMEOUT_S:g} s")
-        return self.stop_answer(future, rig)
+        call, rig = self.stop_async()
+        deadline = time.monotonic() + ANSWER_TIMEOUT_S
+        while not call.answered.wait(max(0.0, min(STOP_ASK_AGAIN_S, deadline - time.monotonic()))):
+            if time.monotonic() >= deadline:
+                raise ApiError(504, "no_answer", f"table/stop did not answer within {ANSWER_TIMEOUT_S:g} s")
+            call.ask_again()
+        return self.stop_answer(call, rig)
 
     def _no_run(self):
         with self._lock:

@@ -15,6 +15,8 @@ from operator_console.manual import ApiError
 
 STATIC = pathlib.Path(__file__).resolve().parent / "static"
 CLIENT_COOKIE = "console_client"
+STOP_TIMEOUT_S = 5.0         # a STOP's answer; asked again each STOP_ASK_AGAIN_S until then (a second AB is harmless)
+STOP_ASK_AGAIN_S = 1.0
 TOKEN_COOKIE = "console_token"
 
 
@@ -40,7 +42,7 @@ class ConsoleServer:
     """Routes to a backend (the node) that does the ROS side; blocking backend calls run off the event loop.
 
     backend: state (ConsoleState of the shown rig), control (access.Control), output_root, api_doc (path or
-    None), and stop_async(body) -> (future, rig), stop_answer(future, rig), stop(), home(body), move(body),
+    None), and stop_async(body) -> (node.StopCall, rig), stop_answer(call, rig), stop(), home(body), move(body),
     rotate(body), procedures(), validate(body), start_run(body), cancel_run(body), rig_list(), show_rig(body),
     each returning JSON data or raising ApiError.
     """
@@ -145,15 +147,21 @@ class ConsoleServer:
         answer arrives through the node's executor."""
         body = await _body(request)
         loop = asyncio.get_running_loop()
-        future, rig = self.backend.stop_async(body)
+        call, rig = self.backend.stop_async(body)
         answered = loop.create_future()
-        future.add_done_callback(lambda _: loop.call_soon_threadsafe(
+        call.add_done_callback(lambda _: loop.call_soon_threadsafe(
             lambda: answered.done() or answered.set_result(None)))
-        try:
-            await asyncio.wait_for(answered, 5.0)
-        except asyncio.TimeoutError:
-            raise ApiError(504, "no_answer", "table/stop did not answer within 5 s") from None
-        return _json(self.backend.stop_answer(future, rig))
+        deadline = loop.time() + STOP_TIMEOUT_S
+        while True:
+            try:
+                await asyncio.wait_for(asyncio.shield(answered), max(0.0, min(STOP_ASK_AGAIN_S,
+                                                                              deadline - loop.time())))
+                break
+            except asyncio.TimeoutError:
+                if loop.time() >= deadline:
+                    raise ApiError(504, "no_answer", f"table/stop did not answer within {STOP_TIMEOUT_S:g} s") from None
+                call.ask_again()      # its first answer may have been dropped (a rig just discovered)
+        return _json(self.backend.stop_answer(call, rig))
 
     def call(self, name, needs_control=True):
         async def handler(request):
