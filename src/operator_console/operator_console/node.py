@@ -4,9 +4,11 @@ import os
 import pathlib
 import threading
 import time
+import uuid
 
 import rclpy
 from action_msgs.msg import GoalStatus
+from action_msgs.srv import CancelGoal
 from ament_index_python.packages import get_package_share_directory
 from autocal_core import params, teardown
 from autocal_core.layout import LayoutError, default_layout_file, load_layout
@@ -30,6 +32,7 @@ from operator_console.state import ConsoleState
 
 ANSWER_TIMEOUT_S = 5.0       # a goal's acceptance, the stop service's answer
 STOP_ASK_AGAIN_S = 1.0       # a STOP unanswered this long is asked again (a second AB is harmless)
+PROBE_AGAIN_S = 0.3          # an action server's probe unanswered this long is asked again
 DISCOVERY_PERIOD_S = 1.0     # how often the graph is searched for rigs
 PARAMS = (
     Param("bind", "127.0.0.1", "address the page is served on; any but loopback needs the token", read_only=True),
@@ -114,10 +117,14 @@ class RigLink:
     def __init__(self, node, namespace, state):
         self.node, self.namespace, self.state = node, namespace, state
         name = self._name
-        self.actions = {"home": ActionClient(node, Home, name("table/home")),
-                        "move_to": ActionClient(node, MoveTo, name("table/move_to")),
-                        "rotate": ActionClient(node, Rotate, name("table/rotate")),
-                        "run_procedure": ActionClient(node, RunProcedure, name("calibration/run_procedure"))}
+        actions = {"home": (Home, "table/home"), "move_to": (MoveTo, "table/move_to"),
+                   "rotate": (Rotate, "table/rotate"), "run_procedure": (RunProcedure, "calibration/run_procedure")}
+        self.actions = {kind: ActionClient(node, kind_type, name(action))
+                        for kind, (kind_type, action) in actions.items()}
+        # Made after the action clients: a goal is sent once the action's cancel service has answered a probe
+        # (ConsoleNode._wait_served).
+        self.probes = {kind: node.create_client(CancelGoal, name(f"{action}/_action/cancel_goal"))
+                       for kind, (_, action) in actions.items()}
         self.params_client = node.create_client(GetParameters, name("rotary_table/get_parameters"))
         self.limits_asked = None     # the future of the limits' question not yet answered
         self.frame_reader = FrameReader()
@@ -377,10 +384,12 @@ class ConsoleNode(Node):
 
     def _send(self, name, goal, feedback=None):
         """Sends a goal; (handle, result future) once it is accepted, ApiError otherwise."""
-        client = self.link.actions[name]
+        link = self.link
+        client = link.actions[name]
         if not client.server_is_ready() and not client.wait_for_server(timeout_sec=1.0):
             server = "calibration/run_procedure" if name == "run_procedure" else f"table/{name}"
             raise ApiError(503, "no_server", f"no action server {server}: is its node running?")
+        self._wait_served(link, name)
         if hasattr(goal, "client"):
             goal.client = self.get_fully_qualified_name()   # the table stops the goal should this node die
         future = self._on_executor(lambda: client.send_goal_async(goal, feedback_callback=feedback), name)
@@ -390,6 +399,29 @@ class ConsoleNode(Node):
         if not handle.accepted:
             raise ApiError(409, "rejected", f"{name}: the goal was rejected")
         return handle, self._on_executor(handle.get_result_async, name)
+
+    def _wait_served(self, link, name):
+        """Returns once the action's server has matched this node's readers (asked before each goal: a table
+        node restarted is a new server that has to match them again).
+
+        Its endpoints in the graph are not enough: a server that has not yet matched the client's readers sends
+        the goal's answer into the void (the table moves, the page says "not answered"; a rig just shown on a
+        loaded machine). Discovery data arrive in order, so a server that answered the probe, a client made
+        after the action client, has matched that client too. The probe asks the action's cancel service about
+        a goal it never had, again every PROBE_AGAIN_S until answered.
+        """
+        probe = link.probes[name]
+        request = CancelGoal.Request()
+        request.goal_info.goal_id.uuid = list(uuid.uuid4().bytes)
+        answered = threading.Event()
+        deadline = time.monotonic() + ANSWER_TIMEOUT_S
+        while True:
+            probe.call_async(request).add_done_callback(lambda _: answered.set())
+            if answered.wait(max(0.0, min(PROBE_AGAIN_S, deadline - time.monotonic()))):
+                return
+            if time.monotonic() >= deadline:
+                raise ApiError(504, "no_answer", f"{probe.srv_name}: the action server did not answer within "
+                                                 f"{ANSWER_TIMEOUT_S:g} s")
 
     def _manual(self, name, goal, what):
         self._no_run()
