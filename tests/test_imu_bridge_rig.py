@@ -240,7 +240,7 @@ def test_link_faults_are_counted_and_never_published(node_processes, listen, tmp
     # Against the simulator's counts: at least every frame it dropped, cut or did not send while closed,
     # and beyond those only frames hit by its other faults (a flip, or garbage right after a frame).
     in_range = {c: k for c, k in events.items() if first <= c <= last}
-    removed = sum(1 for k in in_range.values() if k & {"dropped_frames", "truncated_frames"})
+    removed = sum(1 for k in in_range.values() if k & {"dropped_frames", "truncated_frames", "late_frames"})
     collateral = sum(1 for k in in_range.values() if k & {"flipped_bytes", "garbage_inserts", "truncated_frames"})
     assert removed + truth["faults"]["frames_lost_while_closed"] <= lost
     assert lost <= removed + truth["faults"]["frames_lost_while_closed"] + collateral + (closed[1] - closed[0])
@@ -270,7 +270,8 @@ def test_the_six_dof_layout_needs_no_code(node_processes, listen, tmp_path):
     gyro = np.mean([[m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z] for m in msgs], axis=0)
     assert np.linalg.norm(accel) == pytest.approx(G, rel=0.05)  # at rest, raw: gravity within the unit's errors
     assert np.linalg.norm(gyro) < 2.0 * RAD
-    assert listener.diagnostic_values()["lost_frames"] == "0"
+    # Lost only what the simulator made too late to send (its process not scheduled for 0.2 s: late_frames).
+    assert int(listener.diagnostic_values()["lost_frames"]) <= sim.sensor.fault_counts()["late_frames"]
     temperature = listener.get("/imu/temperature/acc")[-1]
     assert 0.0 < temperature.temperature < 60.0 and temperature.header.frame_id == "imu_link"
 
@@ -316,7 +317,8 @@ def test_the_crc_layout_publishes_no_frame_with_a_flipped_byte(node_processes, l
     published = [m.sample_counter for m in msgs]
     first, last = published[0], published[-1]
     # Exactly the frames that arrived unflipped, each once, in order.
-    assert published == [c for c in range(first, last + 1) if c not in flipped]
+    late = {e["counter"] for e in truth["fault_log"] if e["kind"] == "late_frames"}   # made too late, not sent
+    assert published == [c for c in range(first, last + 1) if c not in flipped | late]
     # Each one is the simulator's frame (the twin: same unit, seed and chunking), CRC included.
     twin_unit = SensorUnit(layout, model, StaticTable(10, 20), seed=4)
     twin = []
@@ -327,7 +329,7 @@ def test_the_crc_layout_publishes_no_frame_with_a_flipped_byte(node_processes, l
         want = np.frombuffer(twin[msg.sample_counter][16:], dtype="<f4").astype(float)
         np.testing.assert_array_equal(np.array(msg.values), want)
     hit = len([c for c in flipped if first < c < last])
-    assert int(diag["lost_frames"]) == hit == (last - first + 1) - len(published)
+    assert int(diag["lost_frames"]) == hit + len([c for c in late if first < c < last]) == (last - first + 1) - len(published)
     # A flip in the sync or ID (12 of 124 bytes) hides the frame instead; every other one fails its CRC.
     failures = int(diag["crc_failures"])
     assert 0.7 * hit <= failures <= len(flipped) and int(diag["rejected_frames"]) >= failures

@@ -125,3 +125,64 @@ def test_bad_rig_options_are_refused_with_the_reason(options, words):
     with pytest.raises(ValueError) as info:
         SimulatedRig(RigOptions(**options))
     assert words in str(info.value)
+
+
+def _frame_counters(data, header=b"\xff" * 8 + b"SCC4"):
+    """The counters of the whole frames in data (the float32 LE after each header)."""
+    found, at = [], data.find(header)
+    while at >= 0 and at + len(header) + 4 <= len(data):
+        found.append(int(np.frombuffer(data[at + len(header):at + len(header) + 4], "<f4")[0]))
+        at = data.find(header, at + len(header))
+    return found
+
+
+def test_a_simulator_that_was_not_scheduled_sends_no_stale_frames(node_processes, tmp_path):
+    # A real unit sends each frame at its time whatever its host does. A simulator process held still (here
+    # SIGSTOP for 1 s, as a machine at load 18 did for seconds) must not then send the frames it owes: their
+    # contents would be seconds old, stamped on arrival. It skips them (late_frames), as a lossy link would.
+    from rig_sim.sensor_unit import MAX_SEND_LAG_S
+    proc = start_node(node_processes, tmp_path)
+    imu, truth_file = tmp_path / "imu", tmp_path / "truth.yaml"
+    wait_for(lambda: imu.exists() and truth_file.exists(), 60, message="the sensor link", processes=[proc])
+    rate = yaml.safe_load(truth_file.read_text())["firmware"]["frame_rate_hz"]
+    reads, stop = [], threading.Event()
+
+    with serial.Serial(str(imu), 921600, timeout=0.05) as port:
+        def read():
+            while not stop.is_set():
+                data = port.read(4096)
+                if data:
+                    reads.append((time.monotonic(), data))
+        reader = threading.Thread(target=read, daemon=True)
+        reader.start()
+        try:
+            wait_for(lambda: len(_frame_counters(b"".join(d for _, d in reads))) >= 2 * rate, 30,
+                     message="2 s of frames", processes=[proc])
+            proc.process.send_signal(signal.SIGSTOP)
+            try:
+                time.sleep(1.0)                            # the stimulus: held still for 1 s (no sync here)
+            finally:
+                proc.process.send_signal(signal.SIGCONT)
+                resumed = time.monotonic()
+            after = len(reads)
+            wait_for(lambda: len(reads) > after + 5, 10, message="frames after the pause", processes=[proc])
+        finally:
+            stop.set()
+            reader.join(5)
+    # Each frame's send time as the reads bound it (a frame arrives after it is sent): the earliest arrival.
+    counters, arrivals = [], []
+    for arrived, data in reads:
+        for counter in _frame_counters(data):
+            counters.append(counter)
+            arrivals.append(arrived)
+    counters, arrivals = np.asarray(counters), np.asarray(arrivals)
+    split = int(np.argmax(np.diff(counters))) + 1              # the first frame after the largest gap
+    skipped = counters[split] - counters[split - 1] - 1
+    assert skipped >= 0.5 * rate, f"frames of the pause sent late: largest counter gap {skipped}"
+    offset = np.min(arrivals[:split] - counters[:split] / rate)    # not earlier than the true one
+    # The first frame sent after the pause is one of the last MAX_SEND_LAG_S before the process resumed.
+    due_at_resume = (resumed - offset) * rate
+    assert counters[split] >= due_at_resume - (MAX_SEND_LAG_S + 0.05) * rate, (counters[split], due_at_resume)
+    wait_for(lambda: yaml.safe_load(truth_file.read_text())["faults"]["late_frames"] >= skipped, 10,
+             message="the skipped frames counted in the truth file", processes=[proc])
+    assert proc.alive()

@@ -447,6 +447,11 @@ def test_scc4_crc_frames_are_the_scc4_frames_with_their_crc():
 
 
 # -- link faults --------------------------------------------------------------------------------------
+def late_frames(emulator):
+    """Counters the emulator made too late to send (its thread not scheduled for MAX_SEND_LAG_S): never sent."""
+    return {e["counter"] for e in emulator.fault_log if e["kind"] == "late_frames"}
+
+
 def faulty_stream(tmp_path, faults, frames_wanted=600):
     """Streams a static unit at 250 frames/s with faults; returns (emulator, bytes read, twin frames)."""
     layout = load_layout(LAYOUTS / "scc4.yaml")
@@ -479,7 +484,8 @@ def faulty_stream(tmp_path, faults, frames_wanted=600):
     made = unit.next_counter
     for kind in ("flipped_bytes", "dropped_frames", "truncated_frames", "garbage_inserts", "ff_runs"):
         p = getattr(faults, kind)
-        n = made if kind == "dropped_frames" else made - emulator.counts["dropped_frames"]
+        sent = made - emulator.counts["late_frames"]        # made too late (this process not scheduled): not sent
+        n = sent if kind == "dropped_frames" else sent - emulator.counts["dropped_frames"]
         assert abs(emulator.counts[kind] - p * n) <= 5 * np.sqrt(n * p * (1 - p)) + 1, kind
     # The twin: the same unit with the same seed and chunking makes the same frames, before any fault.
     twin_unit = SensorUnit(layout, model, StaticTable(10, 20), seed=4)
@@ -501,11 +507,15 @@ def align(stream, twin, logged):
 
 def test_flipped_bytes_change_exactly_one_byte_of_each_logged_frame(tmp_path):
     emulator, stream, twin = faulty_stream(tmp_path, LinkFaults(flipped_bytes=0.05))
-    logged = {e["counter"] for e in emulator.fault_log}
-    assert emulator.counts["flipped_bytes"] == len(emulator.fault_log) > 5
-    k, pos = align(stream, twin, logged)
+    logged = {e["counter"] for e in emulator.fault_log if e["kind"] == "flipped_bytes"}
+    late = late_frames(emulator)
+    assert emulator.counts["flipped_bytes"] == len(logged) > 5
+    k, pos = align(stream, twin, logged | late)
     seen = 0
     while k < len(twin) and pos + len(twin[k]) <= len(stream):
+        if k in late:
+            k += 1
+            continue
         got, want = stream[pos:pos + len(twin[k])], twin[k]
         differing = sum(a != b for a, b in zip(got, want))
         assert differing == (1 if k in logged else 0), k
@@ -525,11 +535,11 @@ def test_dropped_and_truncated_frames_are_missing_exactly_where_logged(tmp_path)
     checked = {"dropped_frames": 0, "truncated_frames": 0}
     while k < len(twin) - 1 and pos < len(stream) - 2 * len(twin[k]):
         kind = kinds.get(k)
-        if kind == "dropped_frames":
-            checked[kind] += 1
+        if kind in ("dropped_frames", "late_frames"):
+            checked[kind] = checked.get(kind, 0) + 1
         elif kind == "truncated_frames":
             # A proper prefix of the frame, then straight on with the next frame sent.
-            nxt = next(j for j in range(k + 1, len(twin)) if kinds.get(j) != "dropped_frames")
+            nxt = next(j for j in range(k + 1, len(twin)) if kinds.get(j) not in ("dropped_frames", "late_frames"))
             end = stream.find(twin[nxt][:24], pos)
             assert 0 < end - pos < len(twin[k]) and twin[k].startswith(stream[pos:end])
             checked[kind] += 1
@@ -538,7 +548,7 @@ def test_dropped_and_truncated_frames_are_missing_exactly_where_logged(tmp_path)
             assert stream[pos:pos + len(twin[k])] == twin[k], k
             pos += len(twin[k])
         k += 1
-    assert min(checked.values()) > 2
+    assert checked["dropped_frames"] > 2 and checked["truncated_frames"] > 2
     parsed = parse_frames(stream, emulator.unit.layout)
     first, last = min(parsed), max(parsed)
     missing = set(range(first, last + 1)) - set(parsed)
@@ -551,11 +561,15 @@ def test_garbage_and_ff_runs_sit_between_intact_frames(tmp_path):
     for e in emulator.fault_log:
         events.setdefault(e["counter"], set()).add(e["kind"])
     assert emulator.counts["garbage_inserts"] > 3 and emulator.counts["ff_runs"] > 3
-    k, pos = align(stream, twin, events)
+    late = late_frames(emulator)
+    k, pos = align(stream, twin, set(events))
     pos += len(twin[k])
     k += 1
     gaps = 0
     while k < len(twin) and pos + len(twin[k]) <= len(stream):
+        if k in late:
+            k += 1
+            continue
         nxt = stream.find(twin[k], pos)
         assert nxt >= 0, k
         gap = stream[pos:nxt]
@@ -565,7 +579,7 @@ def test_garbage_and_ff_runs_sit_between_intact_frames(tmp_path):
         gaps += bool(gap)
         pos, k = nxt + len(twin[k]), k + 1
     assert gaps > 5
-    assert emulator.frames_sent == emulator.frames_generated  # nothing lost, only inserted
+    assert emulator.frames_sent == emulator.frames_generated - len(late)  # nothing lost, only inserted
 
 
 def test_reconnect_closes_and_brings_back_the_port(tmp_path):

@@ -30,6 +30,12 @@ from rig_sim.pty_link import PtyEmulator
 TRUTH_FORMAT = "autocal-rig-truth/1"
 FAULT_KINDS = ("flipped_bytes", "dropped_frames", "truncated_frames", "garbage_inserts", "ff_runs", "reconnects")
 FAULT_LOG_LENGTH = 1000
+# A frame this long past its time when this process gets to send it is not sent (counted late_frames): a real
+# unit sends each frame at its time whatever its host does; its frames never reach the host seconds late with
+# seconds-old contents. Seen at load 18: this process starved, frames written up to 12 s late, the bridge's
+# stamps (from their arrival) seconds off, and windows averaged the previous pose: a calibration 50 sigma off
+# that ended with success. Made all the same (the firmware's filter runs on); the bridge counts them lost.
+MAX_SEND_LAG_S = 0.2
 
 
 class StaticTable:
@@ -246,7 +252,7 @@ class SensorUnitEmulator(PtyEmulator):
         self.frames_per_chunk = max(1, int(round(chunk_s * unit.rate_hz / unit.decimation)))
         self.rng = np.random.default_rng([int(seed), 11])
         self.counts = {name: 0 for name in FAULT_KINDS}
-        self.counts.update(frames_lost_while_closed=0, overflowed_frames=0)
+        self.counts.update(frames_lost_while_closed=0, overflowed_frames=0, late_frames=0)
         self.frames_generated = 0
         self.frames_sent = 0
         self.fault_log = []
@@ -289,8 +295,17 @@ class SensorUnitEmulator(PtyEmulator):
                 time.sleep(min(delay, 0.05))
             if not self._running.is_set():
                 break
+            # Behind (this process was not scheduled), the loop makes the chunks due without waiting; the
+            # frames of a chunk already stale are made (the same chunks as ever: the same frames) but not sent.
+            first = unit.next_counter
             counters, values = unit.frames(count)
-            self._emit(counters, unit.encode(counters, values))
+            period = unit.decimation / unit.rate_hz
+            fresh = unit.frame_time(first) + period * np.arange(count) >= time.monotonic() - MAX_SEND_LAG_S
+            if not fresh.all():
+                self._late(counters[~fresh])
+                counters, values = counters[fresh], values[fresh]
+            if len(counters):
+                self._emit(counters, unit.encode(counters, values))
             now = time.monotonic()
             if self._truth_dirty and now - self._truth_written > 0.5:
                 self.write_truth()
@@ -300,6 +315,12 @@ class SensorUnitEmulator(PtyEmulator):
         self.fault_log.append({"counter": int(counter), "kind": kind})
         del self.fault_log[:-FAULT_LOG_LENGTH]
         self._truth_dirty = True
+
+    def _late(self, counters):
+        with self._lock:
+            self.frames_generated += len(counters)
+            for counter in counters:
+                self._event("late_frames", counter)
 
     def _emit(self, counters, frames):
         f = self.faults
