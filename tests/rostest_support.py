@@ -201,6 +201,49 @@ class Spinning:
         self.close()
 
 
+class HeldFirst:
+    """A service in a node of its own that keeps its first request unanswered until close() (its answer lost, as
+    Fast DDS drops one sent before the server has matched the client) and answers the others at once.
+
+    answer(request, response) fills a response; `requests` and `answered` count them (under `lock`).
+    """
+
+    def __init__(self, context, srv_type, name, answer, node_name, **node_options):
+        from rclpy.callback_groups import ReentrantCallbackGroup
+        from rclpy.node import Node
+        self.node = Node(node_name, context=context, **node_options)
+        self._answer = answer
+        self.release = threading.Event()
+        self.requests = self.answered = 0
+        self.lock = threading.Lock()
+        self.service = self.node.create_service(srv_type, name, self._serve, callback_group=ReentrantCallbackGroup())
+        self.spinning = Spinning(context, self.node, threads=4)
+
+    def _serve(self, request, response):
+        with self.lock:
+            self.requests += 1
+            first = self.requests == 1
+        if first:
+            self.release.wait(120)
+        response = self._answer(request, response)
+        with self.lock:
+            self.answered += 1
+        return response
+
+    def restart_counts(self):
+        """The counts from zero: the next request is held as the first was (the first is held still)."""
+        with self.lock:
+            self.requests = self.answered = 0
+
+    def close(self):
+        # The held requests answered before the service goes (their answers find no request: ignored).
+        self.release.set()
+        wait_for(lambda: self.answered >= self.requests, 10, message="the held requests answered")
+        self.spinning.close()
+        self.node.destroy_service(self.service)
+        self.node.destroy_node()
+
+
 def processes_mentioning(text):
     """Pids of live processes whose command line contains text (the run's scratch directory)."""
     found = []

@@ -39,6 +39,16 @@ def request(url, method="GET", body=None, headers=None):
         return exc.code, json.loads(exc.read() or b"null")
 
 
+def start_console(node_processes, tmp_path):
+    """(process, page URL) of an operator_console node on its own (port 0, runs under tmp_path), its URL waited for."""
+    url_file = tmp_path / "console-url"
+    console = node_processes("operator_console", ["--ros-args", "-p", "http_port:=0", "-p",
+                                                  f"output_root:={tmp_path / 'runs'}", "-p",
+                                                  f"layout_file:={LAYOUT}", "-p", f"url_file:={url_file}"])
+    wait_for(url_file.exists, 30, message="the console's URL", processes=[console])
+    return console, url_file.read_text().split()[0]
+
+
 class ConsoleRig:
     """The simulated rig, its nodes and the console node; `url` is the page."""
 

@@ -9,22 +9,17 @@ the probe (a cancel of a goal the server never had) before the goal, asked again
 (the stand-in keeps the first cancel request unanswered).
 """
 
-import pathlib
 import threading
 
 from action_msgs.msg import GoalStatusArray
 from action_msgs.srv import CancelGoal
-from ament_index_python.packages import get_package_share_directory
 from calib_interfaces.action import Home
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import qos_profile_action_status_default
 
 from rostest_support import Spinning, wait_for
-from test_operator_console_browser import request
-
-LAYOUT = pathlib.Path(get_package_share_directory("autocal_core"), "layouts", "scc4.yaml")
-
+from test_operator_console_browser import request, start_console
 
 class _StandIn:
     """/table/home as its five endpoints; rejects every goal; `events` in the order requests arrived."""
@@ -83,14 +78,9 @@ class _StandIn:
 
 def test_a_goal_goes_only_after_the_server_answered_a_probe_asked_again_when_lost(ros_context, node_processes,
                                                                                    tmp_path):
-    url_file = tmp_path / "console-url"
     server = _StandIn(ros_context)
     try:
-        console = node_processes("operator_console", ["--ros-args", "-p", "http_port:=0", "-p",
-                                                      f"output_root:={tmp_path / 'runs'}", "-p",
-                                                      f"layout_file:={LAYOUT}", "-p", f"url_file:={url_file}"])
-        wait_for(url_file.exists, 30, message="the console's URL", processes=[console])
-        url = url_file.read_text().split()[0]
+        console, url = start_console(node_processes, tmp_path)
         home = []                                      # 503 no_server (nothing sent) until the console sees it
         wait_for(lambda: home.append(request(url + "api/table/home", "POST", {}, {"X-Console-Client": "t"}))
                  or home[-1][0] != 503, 30, message="the console seeing table/home", processes=[console],
