@@ -96,10 +96,6 @@ class StopCall:
                 return
         callback(self)
 
-    def asked(self):
-        with self._lock:
-            return len(self._futures)
-
     def result(self):
         with self._lock:
             return next(f for f in self._futures if f.done()).result()
@@ -340,8 +336,8 @@ class ConsoleNode(Node):
         return StopCall(client), rigs.name_of(namespace)
 
     @staticmethod
-    def stop_answer(future, rig=None):
-        answer = future.result()
+    def stop_answer(call, rig=None):
+        answer = call.result()
         return {"success": bool(answer.success), "message": answer.message, "rig": rig}
 
     def stop(self):
@@ -415,13 +411,20 @@ class ConsoleNode(Node):
         request.goal_info.goal_id.uuid = list(uuid.uuid4().bytes)
         answered = threading.Event()
         deadline = time.monotonic() + ANSWER_TIMEOUT_S
-        while True:
-            probe.call_async(request).add_done_callback(lambda _: answered.set())
-            if answered.wait(max(0.0, min(PROBE_AGAIN_S, deadline - time.monotonic()))):
-                return
-            if time.monotonic() >= deadline:
-                raise ApiError(504, "no_answer", f"{probe.srv_name}: the action server did not answer within "
-                                                 f"{ANSWER_TIMEOUT_S:g} s")
+        asked = []
+        try:
+            while True:
+                asked.append(probe.call_async(request))
+                asked[-1].add_done_callback(lambda _: answered.set())
+                if answered.wait(max(0.0, min(PROBE_AGAIN_S, deadline - time.monotonic()))):
+                    return
+                if time.monotonic() >= deadline:
+                    raise ApiError(504, "no_answer", f"{probe.srv_name}: the action server did not answer within "
+                                                     f"{ANSWER_TIMEOUT_S:g} s")
+        finally:
+            for future in asked:          # the questions whose answers were lost, no longer awaited
+                if not future.done():
+                    probe.remove_pending_request(future)
 
     def _manual(self, name, goal, what):
         self._no_run()
