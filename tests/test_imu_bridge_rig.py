@@ -18,7 +18,7 @@ from autocal_core import kinematics
 from autocal_core.layout import load_layout
 from rig_sim.error_model import build_error_model
 from rig_sim.rig import RigOptions, SimulatedRig
-from rig_sim.sensor_unit import LinkFaults, SensorUnit, SensorUnitEmulator, StaticTable
+from rig_sim.sensor_unit import LinkFaults, SensorUnit, SensorUnitEmulator, StaticTable, frame_events
 from imu_bridge_listener import Listener
 from rostest_support import ROOT, wait_for
 
@@ -197,8 +197,8 @@ def test_link_faults_are_counted_and_never_published(node_processes, listen, tmp
         counters, values = twin_unit.frames(emulator.frames_per_chunk)
         twin += [tuple(float(v) for v in row) for row in values]
     events = {}
-    for event in truth["fault_log"]:
-        events.setdefault(event["counter"], set()).add(event["kind"])
+    for counter, kind in frame_events(truth["fault_log"]):
+        events.setdefault(counter, set()).add(kind)
     assert len(truth["fault_log"]) < 1000  # the whole log is there
     counts = {k: truth["faults"][k] for k in ("flipped_bytes", "dropped_frames", "truncated_frames",
                                               "garbage_inserts", "ff_runs")}
@@ -317,7 +317,7 @@ def test_the_crc_layout_publishes_no_frame_with_a_flipped_byte(node_processes, l
     published = [m.sample_counter for m in msgs]
     first, last = published[0], published[-1]
     # Exactly the frames that arrived unflipped, each once, in order.
-    late = {e["counter"] for e in truth["fault_log"] if e["kind"] == "late_frames"}   # made too late, not sent
+    late = {c for c, kind in frame_events(truth["fault_log"]) if kind == "late_frames"}   # made, not sent
     assert published == [c for c in range(first, last + 1) if c not in flipped | late]
     # Each one is the simulator's frame (the twin: same unit, seed and chunking), CRC included.
     twin_unit = SensorUnit(layout, model, StaticTable(10, 20), seed=4)

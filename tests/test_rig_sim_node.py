@@ -137,10 +137,12 @@ def _frame_counters(data, header=b"\xff" * 8 + b"SCC4"):
 
 
 def test_a_simulator_that_was_not_scheduled_sends_no_stale_frames(node_processes, tmp_path):
-    # A real unit sends each frame at its time whatever its host does. A simulator process held still (here
-    # SIGSTOP for 1 s, as a machine at load 18 did for seconds) must not then send the frames it owes: their
-    # contents would be seconds old, stamped on arrival. It skips them (late_frames), as a lossy link would.
-    from rig_sim.sensor_unit import MAX_SEND_LAG_S
+    # A real unit sends each frame at its time whatever its host does. A simulator process held still for
+    # longer than MAX_SEND_LAG_S (here SIGSTOP for 2 s, as a machine at load 18 did for seconds) must not then
+    # send the frames it owes: their contents would be seconds old, stamped on arrival. It skips them until it
+    # has caught up (late_frames), as a lossy link would.
+    from rig_sim.sensor_unit import CAUGHT_UP_S, MAX_SEND_LAG_S
+    assert MAX_SEND_LAG_S < 1.5
     proc = start_node(node_processes, tmp_path)
     imu, truth_file = tmp_path / "imu", tmp_path / "truth.yaml"
     wait_for(lambda: imu.exists() and truth_file.exists(), 60, message="the sensor link", processes=[proc])
@@ -160,7 +162,7 @@ def test_a_simulator_that_was_not_scheduled_sends_no_stale_frames(node_processes
                      message="2 s of frames", processes=[proc])
             proc.process.send_signal(signal.SIGSTOP)
             try:
-                time.sleep(1.0)                            # the stimulus: held still for 1 s (no sync here)
+                time.sleep(2.0)                            # the stimulus: held still for 2 s (no sync here)
             finally:
                 proc.process.send_signal(signal.SIGCONT)
                 resumed = time.monotonic()
@@ -178,11 +180,11 @@ def test_a_simulator_that_was_not_scheduled_sends_no_stale_frames(node_processes
     counters, arrivals = np.asarray(counters), np.asarray(arrivals)
     split = int(np.argmax(np.diff(counters))) + 1              # the first frame after the largest gap
     skipped = counters[split] - counters[split - 1] - 1
-    assert skipped >= 0.5 * rate, f"frames of the pause sent late: largest counter gap {skipped}"
+    assert skipped >= 1.0 * rate, f"frames of the pause sent late: largest counter gap {skipped}"
     offset = np.min(arrivals[:split] - counters[:split] / rate)    # not earlier than the true one
-    # The first frame sent after the pause is one of the last MAX_SEND_LAG_S before the process resumed.
+    # The first frame sent after the pause is one of the last CAUGHT_UP_S before the process resumed.
     due_at_resume = (resumed - offset) * rate
-    assert counters[split] >= due_at_resume - (MAX_SEND_LAG_S + 0.05) * rate, (counters[split], due_at_resume)
+    assert counters[split] >= due_at_resume - (CAUGHT_UP_S + 0.05) * rate, (counters[split], due_at_resume)
     wait_for(lambda: yaml.safe_load(truth_file.read_text())["faults"]["late_frames"] >= skipped, 10,
              message="the skipped frames counted in the truth file", processes=[proc])
     assert proc.alive()

@@ -23,7 +23,7 @@ from rig_sim import iir
 from rig_sim.firmware import FirmwareChain, butterworth2
 from rig_sim.physics import TablePhysics
 from rig_sim.rig import RigOptions, SimulatedRig
-from rig_sim.sensor_unit import LinkFaults, SensorUnit, SensorUnitEmulator, StaticTable
+from rig_sim.sensor_unit import LinkFaults, SensorUnit, SensorUnitEmulator, StaticTable, frame_events
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 LAYOUTS = ROOT / "src" / "autocal_core" / "layouts"
@@ -449,7 +449,7 @@ def test_scc4_crc_frames_are_the_scc4_frames_with_their_crc():
 # -- link faults --------------------------------------------------------------------------------------
 def late_frames(emulator):
     """Counters the emulator made too late to send (its thread not scheduled for MAX_SEND_LAG_S): never sent."""
-    return {e["counter"] for e in emulator.fault_log if e["kind"] == "late_frames"}
+    return {c for c, kind in frame_events(emulator.fault_log) if kind == "late_frames"}
 
 
 def faulty_stream(tmp_path, faults, frames_wanted=600):
@@ -529,7 +529,7 @@ def test_flipped_bytes_change_exactly_one_byte_of_each_logged_frame(tmp_path):
 
 def test_dropped_and_truncated_frames_are_missing_exactly_where_logged(tmp_path):
     emulator, stream, twin = faulty_stream(tmp_path, LinkFaults(dropped_frames=0.03, truncated_frames=0.03))
-    kinds = {e["counter"]: e["kind"] for e in emulator.fault_log}
+    kinds = dict(frame_events(emulator.fault_log))
     assert emulator.counts["dropped_frames"] > 3 and emulator.counts["truncated_frames"] > 3
     k, pos = align(stream, twin, kinds)
     checked = {"dropped_frames": 0, "truncated_frames": 0}
@@ -558,8 +558,8 @@ def test_dropped_and_truncated_frames_are_missing_exactly_where_logged(tmp_path)
 def test_garbage_and_ff_runs_sit_between_intact_frames(tmp_path):
     emulator, stream, twin = faulty_stream(tmp_path, LinkFaults(garbage_inserts=0.03, ff_runs=0.03))
     events = {}
-    for e in emulator.fault_log:
-        events.setdefault(e["counter"], set()).add(e["kind"])
+    for counter, kind in frame_events(emulator.fault_log):
+        events.setdefault(counter, set()).add(kind)
     assert emulator.counts["garbage_inserts"] > 3 and emulator.counts["ff_runs"] > 3
     late = late_frames(emulator)
     k, pos = align(stream, twin, set(events))

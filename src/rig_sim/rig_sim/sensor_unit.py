@@ -30,12 +30,14 @@ from rig_sim.pty_link import PtyEmulator
 TRUTH_FORMAT = "autocal-rig-truth/1"
 FAULT_KINDS = ("flipped_bytes", "dropped_frames", "truncated_frames", "garbage_inserts", "ff_runs", "reconnects")
 FAULT_LOG_LENGTH = 1000
-# A frame this long past its time when this process gets to send it is not sent (counted late_frames): a real
-# unit sends each frame at its time whatever its host does; its frames never reach the host seconds late with
-# seconds-old contents. Seen at load 18: this process starved, frames written up to 12 s late, the bridge's
-# stamps (from their arrival) seconds off, and windows averaged the previous pose: a calibration 50 sigma off
-# that ended with success. Made all the same (the firmware's filter runs on); the bridge counts them lost.
-MAX_SEND_LAG_S = 0.2
+# A real unit sends each frame at its time whatever its host does; this process sends when it gets the CPU.
+# Behind by more than MAX_SEND_LAG_S, it makes the frames it owes (the firmware's filter runs on) but sends
+# none of them until it is within CAUGHT_UP_S of its time again (`late_frames`; the bridge counts them lost).
+# A short stall only delays frames, as before; a long one cannot leave the stream seconds behind for good.
+# Seen at load 18 before: frames written up to 12 s late, the bridge's stamps (the frames' earliest arrivals)
+# seconds off, and windows that averaged the previous pose: a calibration 50 sigma off that ended in success.
+MAX_SEND_LAG_S = 1.0
+CAUGHT_UP_S = 0.05
 
 
 class StaticTable:
@@ -69,6 +71,13 @@ class LinkFaults:
                 raise ValueError(f"link fault {name}: {value!r} is not a probability per frame in [0, 1]")
         if not 0.0 <= self.reconnect_down_s <= 60.0:
             raise ValueError(f"reconnect_down_s: {self.reconnect_down_s!r} not in [0, 60] s")
+
+
+def frame_events(fault_log):
+    """(counter, kind) of each frame a truth file's fault_log names: a late_frames run gives each of its frames."""
+    for event in fault_log:
+        for offset in range(int(event.get("frames", 1))):
+            yield event["counter"] + offset, event["kind"]
 
 
 class _Channels:
@@ -261,6 +270,7 @@ class SensorUnitEmulator(PtyEmulator):
         self._reconnect_request = None
         self._truth_dirty = False
         self._truth_written = 0.0
+        self._catching_up = False
         self.started_at = None
 
     # -- life cycle (start, stop, path: PtyEmulator's) ------------------------------------
@@ -295,16 +305,15 @@ class SensorUnitEmulator(PtyEmulator):
                 time.sleep(min(delay, 0.05))
             if not self._running.is_set():
                 break
-            # Behind (this process was not scheduled), the loop makes the chunks due without waiting; the
-            # frames of a chunk already stale are made (the same chunks as ever: the same frames) but not sent.
+            # Behind (this process was not scheduled), the loop makes the chunks due without waiting: the same
+            # chunks as ever (the same frames), sent late, or not at all while it catches up (see MAX_SEND_LAG_S).
             first = unit.next_counter
             counters, values = unit.frames(count)
-            period = unit.decimation / unit.rate_hz
-            fresh = unit.frame_time(first) + period * np.arange(count) >= time.monotonic() - MAX_SEND_LAG_S
-            if not fresh.all():
-                self._late(counters[~fresh])
-                counters, values = counters[fresh], values[fresh]
-            if len(counters):
+            lag = time.monotonic() - unit.frame_time(first + count - 1)
+            self._catching_up = lag > (CAUGHT_UP_S if self._catching_up else MAX_SEND_LAG_S)
+            if self._catching_up:
+                self._late(counters)
+            else:
                 self._emit(counters, unit.encode(counters, values))
             now = time.monotonic()
             if self._truth_dirty and now - self._truth_written > 0.5:
@@ -317,10 +326,17 @@ class SensorUnitEmulator(PtyEmulator):
         self._truth_dirty = True
 
     def _late(self, counters):
+        """Frames made but not sent (catching up): counted, and logged as runs {counter, kind, frames}."""
         with self._lock:
             self.frames_generated += len(counters)
-            for counter in counters:
-                self._event("late_frames", counter)
+            self.counts["late_frames"] += len(counters)
+            last = self.fault_log[-1] if self.fault_log else None
+            if last and last["kind"] == "late_frames" and last["counter"] + last["frames"] == counters[0]:
+                last["frames"] += len(counters)
+            else:
+                self.fault_log.append({"counter": int(counters[0]), "kind": "late_frames", "frames": len(counters)})
+                del self.fault_log[:-FAULT_LOG_LENGTH]
+            self._truth_dirty = True
 
     def _emit(self, counters, frames):
         f = self.faults
