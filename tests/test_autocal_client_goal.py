@@ -10,6 +10,8 @@ server sends no feedback. The goal's status on the action's status topic still t
 
 import threading
 
+import pytest
+
 from calib_interfaces.action import Home
 from rclpy.action import ActionServer, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
@@ -96,3 +98,24 @@ def test_a_rejected_goal_whose_answer_was_lost_is_still_not_answered(ros_context
     finally:
         server.close()
         client.close()
+
+
+def test_a_goal_goes_only_once_its_server_has_answered_a_probe(ros_context):
+    # Before a goal, the command asks the action's cancel service (a goal it never had) from a client made after
+    # its action client, until answered: then the server has matched the action client, and neither the goal
+    # nor its answer can be lost to a reader not yet matched (seen in the suite's soak: `autocal table move`,
+    # no answer, no feedback, no status). The stand-in (table/home as plain endpoints) keeps the first probe
+    # unanswered and shows the order in which requests reach it.
+    from test_operator_console_goal_probe import _StandIn
+    server = _StandIn(ros_context)
+    client = RigClient(name="autocal_probe_test")
+    try:
+        with pytest.raises(ClientError, match="rejected"):
+            client.send_goal("home", Home.Goal(), timeout=30)
+        with server.lock:
+            events = list(server.events)
+        assert events[-1] == "goal" and events.count("goal") == 1, events
+        assert set(events[:-1]) == {"cancel"} and len(events) >= 3, events
+    finally:
+        client.close()
+        server.close()

@@ -4,9 +4,11 @@ import os
 import sys
 import threading
 import time
+import uuid
 
 import rclpy
 from action_msgs.msg import GoalStatusArray
+from action_msgs.srv import CancelGoal
 from rclpy.action.client import ClientGoalHandle
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.context import Context
@@ -63,6 +65,9 @@ class RigClient:
         for key, client in self.actions.items():
             self.node.create_subscription(GoalStatusArray, f"{client._action_name}/_action/status",
                                           lambda msg, key=key: self._on_status(key, msg), status_qos)
+        # Made after the action clients: a goal goes once its server has answered one of these (wait_for_server).
+        self._probes = {key: self.node.create_client(CancelGoal, f"{client._action_name}/_action/cancel_goal")
+                        for key, client in self.actions.items()}
         self.stop_client = self.node.create_client(Trigger, "table/stop")
         self.table_state = None
         self.frame = None
@@ -104,8 +109,22 @@ class RigClient:
             time.sleep(interval)
 
     def wait_for_server(self, name, timeout, alive=lambda: None):
+        """The action's client once its server is seen and has matched this client.
+
+        Seeing the server's endpoints is not enough: a server that has not yet matched this process's
+        endpoints never gets a goal sent now (a volatile request to a reader not yet matched is not delivered)
+        or sends its answer into the void (seen in the suite's soak: `autocal table move`, "the goal was not
+        answered", no feedback, no status). Discovery data arrive in order, so a server that has answered the
+        probe, a client made after the action client, has matched the action client too. The probe asks the
+        action's cancel service about a goal it never had, again until answered (calib_sequencer.parameters.call).
+        """
+        from calib_sequencer.parameters import call
         client = self.actions[name]
         self.wait(client.server_is_ready, timeout, f"no action server {client._action_name}", alive, interval=0.01)
+        request = CancelGoal.Request()
+        request.goal_info.goal_id.uuid = list(uuid.uuid4().bytes)
+        if call(self._probes[name], request, timeout) is None:
+            raise ClientError(f"the action server {client._action_name} did not answer (waited {timeout:g} s)")
         return client
 
     def send_goal(self, name, goal, feedback=None, timeout=10.0, alive=lambda: None):

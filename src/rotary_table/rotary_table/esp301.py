@@ -207,9 +207,14 @@ class Esp301:
         self.close()
         return PortError(f"{self.port} lost: {exc}", command)
 
-    def _write(self, line):
+    def _write(self, line, guard=None):
+        """Writes one line. guard: called under the write lock just before the line leaves; it raises to keep
+        the line unsent (abort(before) runs under the same lock: a motion command cannot follow an AB it did
+        not see)."""
         data = (line + "\r").encode("ascii")
         with self._write_lock:
+            if guard is not None:
+                guard()
             port = self._serial
             if port is None:
                 raise PortError(f"{self.port} is not open", line)
@@ -263,12 +268,12 @@ class Esp301:
 
     # ---- transactions -----------------------------------------------------------------------
 
-    def _transact(self, line, reply):
+    def _transact(self, line, reply, guard=None):
         with self._lock:
             if self._resync:
                 self._sync()
             self.transactions += 1
-            self._write(line)
+            self._write(line, guard)
             if not reply:
                 return None
             try:
@@ -313,15 +318,15 @@ class Esp301:
             if match and int(match.group(1)) != 0:
                 self._late_errors.append((int(match.group(1)), int(match.group(2)), match.group(3)))
 
-    def send(self, *commands, check=True):
+    def send(self, *commands, check=True, guard=None):
         """Sends setters (joined on one line with ';') and, with check, drains the error FIFO.
 
-        Raises ControllerError with the first error the controller reports.
+        Raises ControllerError with the first error the controller reports; guard: see _write.
         """
         line = ";".join(commands)
         if len(line) > MAX_LINE:
             raise ValueError(f"command line longer than {MAX_LINE} characters: {line!r}")
-        self._transact(line, reply=False)
+        self._transact(line, reply=False, guard=guard)
         if check:
             self.check(line)
 
@@ -430,9 +435,12 @@ class Esp301:
 
     # ---- the controller ---------------------------------------------------------------------
 
-    def abort(self):
-        """AB: emergency stop of every axis, written at once, not queued behind a transaction."""
-        self._write("AB")
+    def abort(self, before=None):
+        """AB: emergency stop of every axis, written at once, not queued behind a transaction.
+
+        before: called under the write lock just before AB leaves (the table counts its stop there, so that a
+        motion command's guard sees it: the command leaves before this AB or not at all)."""
+        self._write("AB", guard=before)
 
     def shutdown(self, axes, abort=True, timeout=None):
         """Leaves the controller standing and closes the port; nothing can be sent after it.
@@ -500,27 +508,28 @@ class Esp301:
     def set_speed(self, axis, speed):
         self.send(f"{axis}VA{format_number(speed)}")
 
-    def move_absolute(self, axis, position):
-        self.send(f"{axis}PA{format_number(position)}")
+    def move_absolute(self, axis, position, guard=None):
+        self.send(f"{axis}PA{format_number(position)}", guard=guard)
 
-    def move_relative(self, axis, distance):
-        self.send(f"{axis}PR{format_number(distance)}")
+    def move_relative(self, axis, distance, guard=None):
+        self.send(f"{axis}PR{format_number(distance)}", guard=guard)
 
-    def move_indefinitely(self, axis, direction):
-        self.send(f"{axis}MV{'+' if direction >= 0 else '-'}")
+    def move_indefinitely(self, axis, direction, guard=None):
+        self.send(f"{axis}MV{'+' if direction >= 0 else '-'}", guard=guard)
 
-    def home(self, axes, mode=1):
+    def home(self, axes, mode=1, guard=None):
         """OR on the given axes (one or several) on one line: the home searches start together."""
-        self.send(*(f"{a}OR{int(mode)}" for a in _axes(axes)))
+        self.send(*(f"{a}OR{int(mode)}" for a in _axes(axes)), guard=guard)
 
-    def start_motion(self, absolute=None, indefinite=None):
+    def start_motion(self, absolute=None, indefinite=None, guard=None):
         """Starts several axes on one line, so they start together.
 
-        absolute: {axis: position} (PA); indefinite: {axis: direction} (MV, the sign of direction).
+        absolute: {axis: position} (PA); indefinite: {axis: direction} (MV, the sign of direction); guard: see
+        _write.
         """
         commands = [f"{a}PA{format_number(p)}" for a, p in (absolute or {}).items()]
         commands += [f"{a}MV{'+' if d >= 0 else '-'}" for a, d in (indefinite or {}).items()]
-        self.send(*commands)
+        self.send(*commands, guard=guard)
 
     def define_position(self, axis, position):
         self.send(f"{axis}DH{format_number(position)}")

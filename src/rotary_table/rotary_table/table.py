@@ -309,14 +309,22 @@ class Table:
         """AB at once, every goal aborted: (sent, message)."""
         driver = self._driver
         sent, message = False, ""
+        counted = []
+
+        def count():
+            # Under the driver's write lock: a goal's motion command (its guard, _unstopped) leaves before
+            # this AB or sees the stop and is not sent at all.
+            if not counted:
+                self._stop_seq += 1
+                counted.append(True)
         try:
             if driver is not None and driver.is_open:
-                driver.abort()
+                driver.abort(before=count)
                 sent = True
         except Esp301Error as exc:
             message = f"AB not sent: {exc}"
         with self._cond:
-            self._stop_seq += 1
+            count()
             self._cond.notify_all()
         if sent:
             message = "AB sent: every axis stopped, every goal aborted"
@@ -415,6 +423,14 @@ class Table:
             code, text = self._losses.get(run.generation, self._last_error)
             return GoalEnd("aborted", code, f"controller link lost: {text}")
         return None
+
+    def _unstopped(self, run):
+        """The guard of a goal's motion commands (Esp301Driver._write): a table/stop since the goal began keeps
+        them unsent."""
+        def guard():
+            if self._stop_seq != run.stop_seq:
+                raise GoalEnd("aborted", STOPPED, "stopped by table/stop (AB)")
+        return guard
 
     def _check(self, run, stop_axes=True):
         """Raises GoalEnd when the goal must end: stop service, fault, sender gone, shutdown, cancel, pre-emption."""
@@ -593,11 +609,11 @@ class Table:
         outer = self._status[self.outer].position
         if abs(outer) > 1.0:
             # Unwind the cable first so the home search finds the switch of this turn, not the next.
-            run.driver.move_absolute(self.outer, 0.0)
+            run.driver.move_absolute(self.outer, 0.0, guard=self._unstopped(run))
             since, duration = time.monotonic(), self._move_duration(outer, speed)
             self._wait(run, lambda st: st[self.outer].done, duration + margin, "the outer axis to unwind",
                        since=since, expect=since + duration + EXPECT_MARGIN)
-        run.driver.home(self.axes, self.config.home_mode)
+        run.driver.home(self.axes, self.config.home_mode, guard=self._unstopped(run))
         self._wait(run, lambda st: all(s.done for s in st.values()), self.config.home_timeout,
                    "the home search", since=time.monotonic())
         with self._cond:
@@ -617,7 +633,7 @@ class Table:
         targets = {self.inner: goal.inner_angle, self.outer: goal.outer_angle}
         duration = max(self._move_duration(targets[a] - status[a].position, speed) for a in self.axes)
         self._speed_profile(run, speed)
-        run.driver.start_motion(absolute=targets)
+        run.driver.start_motion(absolute=targets, guard=self._unstopped(run))
         since = time.monotonic()
         tol = self.config.position_tolerance
         status = self._wait(run, lambda st: all(s.done for s in st.values()),
@@ -654,7 +670,8 @@ class Table:
                 absolute[axis] = self.tracker.position_of(math.copysign(lim.cable_wrap - WRAP_MARGIN, rate))
             else:
                 indefinite[axis] = rate
-        run.driver.start_motion(absolute=absolute, indefinite=indefinite)
+        run.driver.start_motion(absolute=absolute, indefinite=indefinite,
+                                guard=self._unstopped(run))
         since = time.monotonic()
         ramp = max(profile.ramp_time(0.0, r, lim.accel, lim.jerk_or_none) for r in rates.values())
         tol = self.config.steady_tolerance

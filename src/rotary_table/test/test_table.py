@@ -171,6 +171,29 @@ def test_cancel_preemption_and_stop(rig):
     assert standing(emu)
 
 
+def test_a_stop_while_a_goal_is_about_to_move_keeps_the_motion_unsent(rig):
+    # A goal that passed its checks and was about to start its motion when table/stop wrote AB (seen in the
+    # suite's soak: "1PA0 2PA0" after the console's STOP): the motion command must leave before the AB or not
+    # at all. Here the controller answers slowly, so the goal is waiting for the reply to its speed profile's
+    # error check, the last thing before its PA, when the stop comes.
+    table, emu = rig
+    emu.config.reply_latency_s = 0.4      # every query, the poller's too: the goal gets there slowly
+    try:
+        t0 = time.monotonic()
+        goal = Goal(table, "move_to", inner_angle=30.0, outer_angle=-30.0, speed=0.0)
+        wait_for(lambda: any(c.startswith("2VA") for c in sent(emu, t0)), 90, message="the goal's speed profile",
+                 interval=0.005)
+        t_stop = time.monotonic()
+        assert table.stop()[0]
+        outcome = goal.result()
+    finally:
+        emu.config.reply_latency_s = 0.0
+    assert outcome.code == table_module.STOPPED, outcome.message
+    after = sent(emu, t_stop)
+    assert "AB" in after and not [c for c in after if c[1:3] in ("PA", "PR", "MV", "OR")], after
+    assert standing(emu)
+
+
 def test_orphaned_goal_ends_with_ab(rig):
     table, emu = rig
     goal = Goal(table, "rotate", inner_rate=10.0, outer_rate=-5.0, duration=0.0)
