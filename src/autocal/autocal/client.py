@@ -116,15 +116,18 @@ class RigClient:
         or sends its answer into the void (seen in the suite's soak: `autocal table move`, "the goal was not
         answered", no feedback, no status). Discovery data arrive in order, so a server that has answered the
         probe, a client made after the action client, has matched the action client too. The probe asks the
-        action's cancel service about a goal it never had, again until answered (calib_sequencer.parameters.call).
+        action's cancel service about a goal it never had, again until answered (calib_sequencer.parameters.call)
+        or until timeout.
         """
         from calib_sequencer.parameters import call
         client = self.actions[name]
         self.wait(client.server_is_ready, timeout, f"no action server {client._action_name}", alive, interval=0.01)
         request = CancelGoal.Request()
         request.goal_info.goal_id.uuid = list(uuid.uuid4().bytes)
-        if call(self._probes[name], request, timeout) is None:
-            raise ClientError(f"the action server {client._action_name} did not answer (waited {timeout:g} s)")
+        # Unanswered within timeout (matching can take longer still on a loaded machine: seen in the soak, the
+        # sequencer's "failed to send response" to every probe): the goal goes all the same, as before the
+        # probe, and send_goal's fallbacks (feedback, the status topic) follow it.
+        call(self._probes[name], request, timeout)
         return client
 
     def send_goal(self, name, goal, feedback=None, timeout=10.0, alive=lambda: None):
