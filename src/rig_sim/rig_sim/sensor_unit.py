@@ -307,9 +307,8 @@ class SensorUnitEmulator(PtyEmulator):
                 break
             # Behind (this process was not scheduled), the loop makes the chunks due without waiting: the same
             # chunks as ever (the same frames), sent late, or not at all while it catches up (see MAX_SEND_LAG_S).
-            first = unit.next_counter
             counters, values = unit.frames(count)
-            lag = time.monotonic() - unit.frame_time(first + count - 1)
+            lag = time.monotonic() - due                 # due: the chunk's last frame's time
             self._catching_up = lag > (CAUGHT_UP_S if self._catching_up else MAX_SEND_LAG_S)
             if self._catching_up:
                 self._late(counters)
