@@ -203,7 +203,12 @@ def test_orphaned_goal_ends_with_ab(rig):
     outcome = goal.result()
     assert outcome.state == "aborted" and outcome.code == table_module.CLIENT_GONE
     assert outcome.message.startswith("the goal's client /x left the ROS graph")
-    assert wait_for(lambda: sent(emu, t0), 5, message="AB on the wire")[:1] == ["AB"] and standing(emu)
+    # The poller's status read in flight at the orphaning (1MD? 1TP 1TV 1MO?, one query at a time) may finish
+    # before the goal's thread wakes (seen in CI: "1MO?" first); what counts is the AB and no motion after it.
+    after = wait_for(lambda: "AB" in sent(emu, t0) and sent(emu, t0), 5, message="AB on the wire")
+    assert not [c for c in after if c[1:3] in ("PA", "PR", "MV", "OR")], after
+    assert all(c.endswith("?") or c[1:] in ("TP", "TV") for c in after[:after.index("AB")]), after
+    assert standing(emu)
 
 
 def test_status_reads_done_before_position(rig):
