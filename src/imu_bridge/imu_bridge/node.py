@@ -455,7 +455,8 @@ class ImuBridge(Node):
             "crc_failures": stats.crc_failures, "checksum": "CRC-16/CCITT-FALSE" if self.layout.crc else "none",
             "skipped_bytes": stats.skipped_bytes, "counter_resets": stats.counter_resets,
             "bytes_read": link.bytes_read, "layout": self.layout.path, "calibration": self.calibration_status,
-            "sample_period_s": f"{self.clock_model.period:.9f}", "reader_scheduling": link.scheduling,
+            "sample_period_s": f"{self.clock_model.period:.9f}", "late_arrivals": self.clock_model.late_arrivals,
+            "reader_scheduling": link.scheduling,
         }
         if latencies:
             values["latency_ms_median"] = f"{1e3 * float(np.median(latencies)):.3f}"

@@ -13,15 +13,25 @@ class SampleClock:
     the earliest-arriving frames: one per `block_s`, the lowest over `window_s`. Changes of the line
     are slewed over one block so that stamps stay smooth; stamps always increase and are not later
     than the receive time (but by microseconds at start-up, to keep them increasing).
+
+    A host that falls behind (a starved reader, a sender that cannot keep up) delivers frames late, each later
+    than the one before, for seconds: no clock can tell that from a faster crystal but by its size. Once
+    `settle_s` of frames have set the line, a frame more than `late_s` above it is stamped from the line and
+    not learned from (a crystal is off by parts per million, not by a quarter of a second), so the period and
+    the line do not follow the delay; a delay that persists for longer than `window_s` (the lowest block
+    has left the window) moves the line up to it.
     """
 
-    def __init__(self, rate_hz, block_s=1.0, window_s=120.0):
+    def __init__(self, rate_hz, block_s=1.0, window_s=120.0, settle_s=10.0, late_s=0.25):
         if not rate_hz > 0:
             raise ValueError(f"rate_hz {rate_hz} must be > 0")
         self.nominal_period = 1.0 / rate_hz
         self.block_s = float(block_s)
         self.window_s = float(window_s)
+        self.settle_s = float(settle_s)
+        self.late_s = float(late_s)
         self.resets = 0
+        self.late_arrivals = 0  # frames stamped from the line and not learned from
         self.reset()
 
     def reset(self):
@@ -52,7 +62,10 @@ class SampleClock:
             self._base = (counter, receive_time)
         c = counter - self._base[0]
         t = receive_time - self._base[1]
-        self._learn(c, t)
+        c0, t0, slope = self._line
+        late = self._span >= self.settle_s and t - (t0 + slope * (c - c0)) > self.late_s
+        self.late_arrivals += late
+        self._learn(c, t, late)
         c0, t0, slope = self._line
         s = t0 + slope * (c - c0)
         if s > t:
@@ -66,7 +79,7 @@ class SampleClock:
         self._previous = s
         return self._base[1] + s
 
-    def _learn(self, c, t):
+    def _learn(self, c, t, late=False):
         sums = self._sums
         if self._last is not None:
             dt = max(0.0, t - self._last[1])
@@ -75,12 +88,13 @@ class SampleClock:
                 sums[i] *= forget
             self._span += dt
         self._last = (c, t)
-        x, y = c - self._ref[0], t - self._ref[1]
-        sums[0] += 1.0
-        sums[1] += x
-        sums[2] += y
-        sums[3] += x * x
-        sums[4] += x * y
+        if not late:
+            x, y = c - self._ref[0], t - self._ref[1]
+            sums[0] += 1.0
+            sums[1] += x
+            sums[2] += y
+            sums[3] += x * x
+            sums[4] += x * y
         offset = t - self._period * c
         if self._best is None or offset < self._best[0]:
             self._best = (offset, c, t)

@@ -57,3 +57,34 @@ def test_counter_gaps_keep_the_time_line_and_a_restart_resets_it():
             assert abs(s - send[c] - 0.001) < 0.002
     s = clock.stamp(0, float(receive[-1]) + 0.02)
     assert clock.resets == 1 and s == float(receive[-1]) + 0.02
+
+
+def test_a_host_that_falls_behind_for_a_minute_does_not_drag_the_stamps():
+    # Seen with the simulated rig on a starved machine: every frame later than the one before, by up to 10 s
+    # after a minute, then the backlog read at once. The old clock's period followed the delay (1.2 % off)
+    # and its line jumped with it: stamps seconds late during the lateness and still 1.2 s off three minutes on.
+    rate = 50
+    send, receive = simulate(rate, 300, 0.0, seed=5, burst_every=10 ** 9)
+    t = send - send[0]
+    behind = np.where(t < 60, 0.0, np.where(t < 120, (t - 60) / 6.0, np.maximum(0.0, 10.0 - (t - 120) * 0.9)))
+    receive = np.maximum.accumulate(receive + behind)
+    clock = SampleClock(rate)
+    stamps = np.array([clock.stamp(c, r) for c, r in enumerate(receive.tolist())])
+    error = stamps - send - 0.001
+    assert np.max(np.abs(error[rate * 10:])) < 0.05, np.max(np.abs(error[rate * 10:]))
+    assert np.max(np.abs(error[rate * 150:])) < 0.005
+    assert np.all(np.diff(stamps) > 0) and np.all(stamps <= receive + 1e-4)
+    assert clock.period == pytest.approx(1 / rate, rel=5e-5)
+    assert clock.late_arrivals > rate * 60  # the late frames were counted, not learned from
+
+
+def test_a_delay_that_persists_beyond_the_window_moves_the_line_up():
+    rate = 50
+    send, receive = simulate(rate, 400, 0.0, seed=6, burst_every=10 ** 9)
+    receive = receive + np.where(send - send[0] < 60, 0.0, 2.0)   # from 60 s on, every frame 2 s later
+    clock = SampleClock(rate)
+    stamps = np.array([clock.stamp(c, r) for c, r in enumerate(receive.tolist())])
+    error = stamps - send - 0.001
+    assert np.max(np.abs(error[rate * 10:rate * 150])) < 0.005    # the window still holds the early blocks
+    assert np.max(np.abs(error[rate * 200:] - 2.0)) < 0.005       # the line has followed the delay
+    assert np.all(np.diff(stamps) > 0) and np.all(stamps <= receive + 1e-4)
