@@ -8,6 +8,7 @@ emulator's wire is read after every node has gone and nothing but the test can h
 import os
 import signal
 import subprocess
+import sys
 import time
 
 from rig_sim.rig import RigOptions, SimulatedRig
@@ -101,3 +102,17 @@ def test_a_node_started_by_hand_is_not_ended_by_the_death_of_another_process(tmp
         if _alive(node):
             os.kill(node, signal.SIGTERM)
             wait_for(lambda: not _alive(node), 10, message="the hand-started node to end")
+
+
+def test_the_fork_hooks_are_registered_before_any_thread_of_the_command_starts():
+    # Graph.start forks with a preexec_fn, which runs the fork hooks; a module that registers its hook in
+    # another thread during that fork gets its "after" half run without its "before" half (the suite's soak:
+    # "RuntimeError: cannot release un-acquired lock" from logging in the output of `autocal calibrate` with a
+    # wrong --store, whose check imports its modules in a thread). Importing the graph runner, as the command
+    # does before it starts any thread, must register the standard library's paired hooks.
+    code = ("import sys; import autocal.graph; "
+            "print(' '.join(m for m in ('logging', 'concurrent.futures.thread') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], env=ros_environment(), capture_output=True, text=True,
+                         timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["logging", "concurrent.futures.thread"], out.stdout

@@ -91,8 +91,12 @@ def test_no_goal_sequence_exceeds_a_limit_or_the_cable_wrap(table, sequence):  #
             handles.append((kind, fields, current))
         # The time until the next goal arrives: the stimulus, not a synchronisation.
         pause.wait(seconds)
-    if current is not None:
-        client.cancel(current)
+    # Every goal still running is cancelled, not only the last one sent: when that one was refused, an earlier
+    # slow move (1 deg/s over 200 deg) runs on for minutes (seen in the suite's soak: a move_to at 2 deg/s after
+    # a rotation refused at the end of the wrap, its result not in within 40 s).
+    for _, _, handle in handles:
+        if not handle.result_future.done():
+            client.cancel(handle)
     for kind, fields, handle in handles:
         status, result = client.result(handle, timeout=40.0)
         assert status in (SUCCEEDED, CANCELED, ABORTED), (kind, fields, status)

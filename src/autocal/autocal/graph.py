@@ -1,6 +1,13 @@
 """The whole-graph runner: starts the rig's node executables as `ros2 run` would and ends them."""
 
+# The standard library's modules that register fork hooks (os.register_at_fork) are imported here, in the
+# command's main thread before any other thread runs: Popen with a preexec_fn (Graph.start) runs the hooks, and
+# a module first imported by another thread during a fork adds its "after" hook without its "before" half
+# having run (logging then printed "RuntimeError: cannot release un-acquired lock" into the command's output:
+# seen in the suite's soak, the store's check importing its modules in a thread beside the graph's start).
+import concurrent.futures.thread  # noqa: F401
 import ctypes
+import logging  # noqa: F401
 import os
 import pathlib
 import signal
