@@ -11,6 +11,7 @@
   <!-- Only autocal_core.params.declare (called by nodes) imports these; every other module is ROS-free. -->
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>action_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <!-- the run recording's reader; pip packages mcap and mcap-ros2-support (requirements.txt) -->

@@ -4,11 +4,9 @@ import os
 import sys
 import threading
 import time
-import uuid
 
 import rclpy
 from action_msgs.msg import GoalStatusArray
-from action_msgs.srv import CancelGoal
 from rclpy.action.client import ClientGoalHandle
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.context import Context
@@ -16,6 +14,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
+from autocal_core import services
 from autocal_core.actions import SafeActionClient
 from calib_interfaces import action
 from calib_interfaces.msg import RawFrame, TableState
@@ -66,7 +65,7 @@ class RigClient:
             self.node.create_subscription(GoalStatusArray, f"{client._action_name}/_action/status",
                                           lambda msg, key=key: self._on_status(key, msg), status_qos)
         # Made after the action clients: a goal goes once its server has answered one of these (wait_for_server).
-        self._probes = {key: self.node.create_client(CancelGoal, f"{client._action_name}/_action/cancel_goal")
+        self._probes = {key: services.probe_client(self.node, client._action_name)
                         for key, client in self.actions.items()}
         self.stop_client = self.node.create_client(Trigger, "table/stop")
         self.table_state = None
@@ -114,20 +113,15 @@ class RigClient:
         Seeing the server's endpoints is not enough: a server that has not yet matched this process's
         endpoints never gets a goal sent now (a volatile request to a reader not yet matched is not delivered)
         or sends its answer into the void (seen in the suite's soak: `autocal table move`, "the goal was not
-        answered", no feedback, no status). Discovery data arrive in order, so a server that has answered the
-        probe, a client made after the action client, has matched the action client too. The probe asks the
-        action's cancel service about a goal it never had, again until answered (calib_sequencer.parameters.call)
-        or until timeout.
+        answered", no feedback, no status). A server that has answered the probe has matched the action client
+        too (autocal_core.services); the probe is asked again until answered or until timeout.
         """
-        from calib_sequencer.parameters import call
         client = self.actions[name]
         self.wait(client.server_is_ready, timeout, f"no action server {client._action_name}", alive, interval=0.01)
-        request = CancelGoal.Request()
-        request.goal_info.goal_id.uuid = list(uuid.uuid4().bytes)
         # Unanswered within timeout (matching can take longer still on a loaded machine: seen in the soak, the
         # sequencer's "failed to send response" to every probe): the goal goes all the same, as before the
         # probe, and send_goal's fallbacks (feedback, the status topic) follow it.
-        call(self._probes[name], request, timeout)
+        services.served(self._probes[name], timeout)
         return client
 
     def send_goal(self, name, goal, feedback=None, timeout=10.0, alive=lambda: None):
@@ -175,13 +169,12 @@ class RigClient:
     def stop_table(self, timeout=3.0):
         """The big red button: table/stop (AB on the wire). Returns the service's answer or None.
 
-        Asked again every STOP_ASK_AGAIN_S s until an answer comes (calib_sequencer.parameters.call): Fast DDS
+        Asked again every STOP_ASK_AGAIN_S s until an answer comes (autocal_core.services.call): Fast DDS
         drops a service response sent before the server has matched this client's response reader, and a
         command just started asks at once (seen in the suite's soak: the table stopped, its answer never
         came). Every ask is an AB.
         """
-        from calib_sequencer.parameters import call
-        return call(self.stop_client, Trigger.Request(), timeout, attempts=(STOP_ASK_AGAIN_S,))
+        return services.call(self.stop_client, Trigger.Request(), timeout, attempts=(STOP_ASK_AGAIN_S,))
 
     def close(self, timeout=CLOSE_TIMEOUT_S):
         """Ends the node and its DDS participant; True when that finished within `timeout` s (0: starts it and

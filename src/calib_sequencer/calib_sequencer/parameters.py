@@ -1,8 +1,6 @@
 """The sequencer's parameters, and those of every node of the rig read through their parameter services."""
 
 import concurrent.futures
-import itertools
-import threading
 import time
 
 from rcl_interfaces.srv import GetParameters, ListParameters
@@ -11,6 +9,8 @@ from rotary_table.limits import PARAMETER_OF, Limits
 
 from autocal_core.params import Param
 from autocal_core.params import declare as declare_params
+# Service calls asked again until answered; the sequencer's modules call them parameters.call, wait_event.
+from autocal_core.services import CALL_ATTEMPTS_S, call, wait_event  # noqa: F401
 
 from calib_sequencer.procedure import LIMIT_NAMES
 
@@ -58,40 +58,6 @@ def declare(node):
 def timing_value(node, name):
     """A timing value (TIMING) in seconds, read under its parameter name <name>_s."""
     return node.get_parameter(f"{name}_s").value
-
-
-CALL_ATTEMPTS_S = (0.2, 0.4, 0.8)   # s before a request is sent again; then every last one of them
-
-
-def call(client, request, timeout, closing=lambda: False, attempts=CALL_ATTEMPTS_S):
-    """A service call from a run's thread; None when the service is absent or silent (or the node closes).
-
-    Asked again after 0.2, 0.4, 0.8 s, then every 0.8 s: a server that has not matched a new client's response
-    reader yet drops its answer ("failed to send response"), seen with nodes started a moment before the
-    run's first call. The first answer to any of the requests is taken (a slow one is as good as the next).
-    """
-    deadline = time.monotonic() + timeout
-    if not client.wait_for_service(timeout_sec=timeout):
-        return None
-    done = threading.Event()
-    futures = []
-    for attempt in itertools.chain(attempts, itertools.repeat(attempts[-1])):
-        future = client.call_async(request)
-        future.add_done_callback(lambda _: done.set())
-        futures.append(future)
-        if wait_event(done, max(0.0, min(attempt, deadline - time.monotonic())), closing):
-            return next(f for f in futures if f.done()).result()
-        if closing() or time.monotonic() >= deadline:
-            return None
-
-
-def wait_event(event, timeout, closing=lambda: False):
-    """Waits for an event, giving up early when the node shuts down (its threads must end)."""
-    deadline = time.monotonic() + timeout
-    while not event.wait(0.1):
-        if closing() or time.monotonic() > deadline:
-            return False
-    return True
 
 
 def _query(lister, getter, timeout, closing):

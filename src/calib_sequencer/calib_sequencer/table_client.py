@@ -1,15 +1,13 @@
 """The runner's table (calib_sequencer.run.Table) on rotary_table's actions table/home, move_to, rotate and table/stop."""
 
 import threading
-import uuid
 
-from action_msgs.srv import CancelGoal
 from calib_interfaces.action import Home, MoveTo, Rotate
 from std_srvs.srv import Trigger
 
+from autocal_core import services
 from autocal_core.actions import SafeActionClient
 
-from calib_sequencer import parameters
 from calib_sequencer.run import GoalResult
 
 
@@ -86,8 +84,7 @@ class TableClient:
         self.rotate_client = SafeActionClient(node, Rotate, "table/rotate", callback_group=callback_group)
         self.stop_client = node.create_client(Trigger, "table/stop", callback_group=callback_group)
         # Made after the action clients (see missing): each asks its server to cancel a goal it never had.
-        self.probes = [node.create_client(CancelGoal, f"{name}/_action/cancel_goal", callback_group=callback_group)
-                       for name in ACTIONS]
+        self.probes = [services.probe_client(node, name, callback_group=callback_group) for name in ACTIONS]
 
     def missing(self, timeout):
         """The first table action not served within timeout s (None when all are): discovered, and matched.
@@ -95,17 +92,13 @@ class TableClient:
         wait_for_server sees the server from this side only. A server that has not yet matched this node's
         readers sends its answer into the void: the goal runs on the table, the run never hears it was
         accepted and aborts (possible for the first HOME right after the graph starts on a loaded machine).
-        A participant's discovery data arrive in order, so a server that has answered the probe made after
-        an action client has matched that client's readers too; the probe (a cancel of an unknown goal, which
-        the server refuses) is asked again until answered (parameters.call).
+        A server that has answered the probe has matched the action client too (autocal_core.services).
         """
         clients = (self.home_client, self.move_client, self.rotate_client)
         for client, probe, name in zip(clients, self.probes, ACTIONS):
             if not client.wait_for_server(timeout_sec=timeout):
                 return name
-            request = CancelGoal.Request()
-            request.goal_info.goal_id.uuid = list(uuid.uuid4().bytes)
-            if parameters.call(probe, request, timeout, self.closing) is None:
+            if not services.served(probe, timeout, self.closing):
                 return name
         return None
 
@@ -128,5 +121,5 @@ class TableClient:
                                                           duration=float(duration)), stops)
 
     def stop(self, timeout):
-        response = parameters.call(self.stop_client, Trigger.Request(), timeout, self.closing)
+        response = services.call(self.stop_client, Trigger.Request(), timeout, self.closing)
         return None if response is None else response.message

@@ -4,13 +4,11 @@ import os
 import pathlib
 import threading
 import time
-import uuid
 
 import rclpy
 from action_msgs.msg import GoalStatus
-from action_msgs.srv import CancelGoal
 from ament_index_python.packages import get_package_share_directory
-from autocal_core import params, teardown
+from autocal_core import params, services, teardown
 from autocal_core.layout import LayoutError, default_layout_file, load_layout
 from autocal_core.params import Param
 from calib_interfaces.action import Home, MoveTo, Rotate, RunProcedure
@@ -119,8 +117,7 @@ class RigLink:
                         for kind, (kind_type, action) in actions.items()}
         # Made after the action clients: a goal is sent once the action's cancel service has answered a probe
         # (ConsoleNode._wait_served).
-        self.probes = {kind: node.create_client(CancelGoal, name(f"{action}/_action/cancel_goal"))
-                       for kind, (_, action) in actions.items()}
+        self.probes = {kind: services.probe_client(node, name(action)) for kind, (_, action) in actions.items()}
         self.params_client = node.create_client(GetParameters, name("rotary_table/get_parameters"))
         self.limits_asked = None     # the future of the limits' question not yet answered
         self.frame_reader = FrameReader()
@@ -402,29 +399,13 @@ class ConsoleNode(Node):
 
         Its endpoints in the graph are not enough: a server that has not yet matched the client's readers sends
         the goal's answer into the void (the table moves, the page says "not answered"; a rig just shown on a
-        loaded machine). Discovery data arrive in order, so a server that answered the probe, a client made
-        after the action client, has matched that client too. The probe asks the action's cancel service about
-        a goal it never had, again every PROBE_AGAIN_S until answered.
+        loaded machine). A server that has answered the probe has matched the action client too
+        (autocal_core.services); the probe is asked again every PROBE_AGAIN_S until answered.
         """
         probe = link.probes[name]
-        request = CancelGoal.Request()
-        request.goal_info.goal_id.uuid = list(uuid.uuid4().bytes)
-        answered = threading.Event()
-        deadline = time.monotonic() + ANSWER_TIMEOUT_S
-        asked = []
-        try:
-            while True:
-                asked.append(probe.call_async(request))
-                asked[-1].add_done_callback(lambda _: answered.set())
-                if answered.wait(max(0.0, min(PROBE_AGAIN_S, deadline - time.monotonic()))):
-                    return
-                if time.monotonic() >= deadline:
-                    raise ApiError(504, "no_answer", f"{probe.srv_name}: the action server did not answer within "
-                                                     f"{ANSWER_TIMEOUT_S:g} s")
-        finally:
-            for future in asked:          # the questions whose answers were lost, no longer awaited
-                if not future.done():
-                    probe.remove_pending_request(future)
+        if not services.served(probe, ANSWER_TIMEOUT_S, attempts=(PROBE_AGAIN_S,)):
+            raise ApiError(504, "no_answer", f"{probe.srv_name}: the action server did not answer within "
+                                             f"{ANSWER_TIMEOUT_S:g} s")
 
     def _manual(self, name, goal, what):
         self._no_run()

@@ -1,5 +1,6 @@
-"""calib_sequencer.parameters.call: a request whose answer is lost is sent again, and the first answer to any
-of them is taken (a server not yet matched with a new client drops its answer; seen at a run's start)."""
+"""autocal_core.services.call (the sequencer's parameters.call): a request whose answer is lost is sent again, the
+first answer to any of them is taken (a server not yet matched with a new client drops its answer; seen at a run's
+start), and the requests left unanswered are forgotten."""
 
 import threading
 
@@ -7,7 +8,7 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
-from calib_sequencer import parameters
+from autocal_core import services
 from rostest_support import Spinning
 
 
@@ -31,11 +32,12 @@ def test_a_lost_answer_is_asked_again_and_the_first_answer_of_any_request_is_tak
     client = client_node.create_client(Trigger, "parameter_call_test", callback_group=group)
     spinning = Spinning(ros_context, server_node, client_node)
     try:
-        response = parameters.call(client, Trigger.Request(), 30.0, attempts=(0.05,))
+        response = services.call(client, Trigger.Request(), 30.0, attempts=(0.05,))
         assert response is not None and response.message == "answer 2"
         assert len(requests) >= 2
+        assert not client._pending_requests     # the first request, still unanswered, no longer awaited
         # The default starts short: a lost answer costs a fifth of a second, not the second it used to.
-        assert parameters.CALL_ATTEMPTS_S[0] <= 0.2
+        assert services.CALL_ATTEMPTS_S[0] <= 0.2
     finally:
         release.set()
         first_done.wait(10)     # the late answer is sent before the nodes go
