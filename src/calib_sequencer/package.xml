@@ -27,7 +27,6 @@
   <exec_depend>python3-mcap-ros2-support-pip</exec_depend>
 
   <exec_depend>builtin_interfaces</exec_depend>
-  <exec_depend>action_msgs</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>python3-rosbags-pip</test_depend>
