@@ -1,4 +1,4 @@
-"""autocal_core.services.call (the sequencer's parameters.call): a request whose answer is lost is sent again, the
+"""autocal_core.services.call: a request whose answer is lost is sent again, the
 first answer to any of them is taken (a server not yet matched with a new client drops its answer; seen at a run's
 start), and the requests left unanswered are forgotten."""
 

@@ -9,8 +9,7 @@ from rotary_table.limits import PARAMETER_OF, Limits
 
 from autocal_core.params import Param
 from autocal_core.params import declare as declare_params
-# Service calls asked again until answered; the sequencer's modules call them parameters.call, wait_event.
-from autocal_core.services import CALL_ATTEMPTS_S, call, wait_event  # noqa: F401
+from autocal_core.services import call
 
 from calib_sequencer.procedure import LIMIT_NAMES
 

@@ -11,7 +11,7 @@ import threading
 
 import yaml
 
-from calib_sequencer import parameters
+from autocal_core import services
 
 STAGING = ".solve"
 
@@ -53,7 +53,7 @@ class RunSolve:
 
     def wait(self, timeout):
         """The solver's response, or None when it did not come within timeout s (or the node shuts down)."""
-        if not self.sent or not parameters.wait_event(self._done, timeout, self.closing):
+        if not self.sent or not services.wait_event(self._done, timeout, self.closing):
             return None
         return self.future.result()
 
