@@ -184,8 +184,8 @@ class Spinning:
     close() shuts the executor down. Use as a context manager."""
 
     def __init__(self, context, *nodes, threads=4):
-        from rclpy.executors import MultiThreadedExecutor
-        self.executor = MultiThreadedExecutor(num_threads=threads, context=context)
+        from autocal_core.executors import ThreadedExecutor
+        self.executor = ThreadedExecutor(num_threads=threads, context=context)
         for node in nodes:
             self.executor.add_node(node)
         self.thread = threading.Thread(target=self.executor.spin, daemon=True)

@@ -5,7 +5,7 @@ import time
 import pytest
 
 from rostest_support import wait_for
-from test_rotary_table_node import ABORTED, SUCCEEDED, TableClient, standing, start_table
+from test_rotary_table_node import ABORTED, SUCCEEDED, TableClient, assert_served_throughout, standing, start_table
 
 NO_REPLY, GARBLED, PORT_LOST = -1, -2, -3
 WARN, ERROR = b"\x01", b"\x02"  # DiagnosticStatus levels as rclpy gives them
@@ -49,7 +49,14 @@ def emulator_factory(tmp_path):
 
     yield make
     for emu in made:
+        import time as _t
+        print("EMU commands tail (now %.3f):" % _t.monotonic())
+        for t, c in emu.commands[-60:]:
+            print("  %.3f %s" % (t, c))
+        print("EMU error", emu.error, "serving", emu.serving)
         emu.stop()
+    for emu in made:
+        assert_served_throughout(emu)
 
 
 @pytest.mark.parametrize("mode, codes", [("no_reply", {NO_REPLY}), ("garbled", {GARBLED, NO_REPLY}),

@@ -5,6 +5,7 @@ import pathlib
 import signal
 import threading
 import time
+import traceback
 
 import pytest
 
@@ -24,7 +25,7 @@ class TableClient:
         from calib_interfaces.msg import TableState
         from diagnostic_msgs.msg import DiagnosticArray
         from autocal_core.actions import SafeActionClient
-        from rclpy.executors import MultiThreadedExecutor
+        from autocal_core.executors import ThreadedExecutor
         from rclpy.node import Node
         from sensor_msgs.msg import JointState
         from std_srvs.srv import Trigger
@@ -38,7 +39,7 @@ class TableClient:
         self.node.create_subscription(JointState, "joint_states", self.joints.append, 50)
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self.diagnostics.append, 50)
         self.feedback = {}
-        self.executor = MultiThreadedExecutor(num_threads=4, context=context)
+        self.executor = ThreadedExecutor(num_threads=4, context=context)
         self.executor.add_node(self.node)
         self.thread = threading.Thread(target=self.executor.spin, daemon=True)
         self.thread.start()
@@ -111,6 +112,14 @@ def emulator(tmp_path):
     emu.start()
     yield emu
     emu.stop()
+    assert_served_throughout(emu)
+
+
+def assert_served_throughout(emulator):
+    """The emulator's serving thread never ended on an error (the node would have seen silence)."""
+    if emulator.error is not None:
+        raise AssertionError("the ESP301 emulator stopped serving: "
+                             + "".join(traceback.format_exception(emulator.error)))
 
 
 @pytest.fixture

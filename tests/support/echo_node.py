@@ -9,9 +9,9 @@ import sys
 
 import rclpy
 from rclpy.action import ActionServer
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 
+from autocal_core.executors import ThreadedExecutor
 from calib_interfaces import action, msg, srv
 
 MESSAGES = (msg.RawFrame, msg.TableState, msg.StepEvent, msg.ResidualSummary)
@@ -74,7 +74,7 @@ class EchoNode(Node):
 def main():
     rclpy.init(args=sys.argv)
     node = EchoNode()
-    executor = MultiThreadedExecutor()
+    executor = ThreadedExecutor()
     executor.add_node(node)
     try:
         executor.spin()

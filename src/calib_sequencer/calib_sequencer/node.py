@@ -9,12 +9,13 @@ from calib_interfaces.srv import Solve
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 
 from autocal_core import teardown
+from autocal_core.executors import ThreadedExecutor
 from autocal_core.layout import LayoutError, default_layout_file, load_layout
 from calib_sequencer import parameters
 from calib_sequencer import plan as plan_module
@@ -266,7 +267,7 @@ class Sequencer(Node):
 def main(args=None):
     rclpy.init(args=args)
     node = Sequencer()
-    executor = MultiThreadedExecutor(num_threads=4)
+    executor = ThreadedExecutor(num_threads=4)
     executor.add_node(node)
     io_executor = SingleThreadedExecutor()
     io_executor.add_node(node.io)

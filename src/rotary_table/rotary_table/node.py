@@ -13,12 +13,13 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from autocal_core import teardown
+from autocal_core.executors import ThreadedExecutor
 from autocal_core.params import Param, declare
 from rotary_table.limits import ABSOLUTE_BOUNDS, PARAMETER_OF, Limits, LimitsConfigError
 from rotary_table.senders import Senders
@@ -276,7 +277,7 @@ class RotaryTableNode(Node):
 def main(args=None):
     rclpy.init(args=args)
     node = None
-    executor = MultiThreadedExecutor(num_threads=8)
+    executor = ThreadedExecutor(num_threads=8)
     try:
         node = RotaryTableNode()
         executor.add_node(node)
