@@ -49,11 +49,6 @@ def emulator_factory(tmp_path):
 
     yield make
     for emu in made:
-        import time as _t
-        print("EMU commands tail (now %.3f):" % _t.monotonic())
-        for t, c in emu.commands[-60:]:
-            print("  %.3f %s" % (t, c))
-        print("EMU error", emu.error, "serving", emu.serving)
         emu.stop()
     for emu in made:
         assert_served_throughout(emu)
