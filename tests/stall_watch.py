@@ -3,18 +3,20 @@
 The emulators of the table and the sensor unit serve their pseudo-terminals from threads of the test
 process; a node's read time-out (1 s in the table tests) then also measures how long this process went
 without running a thread. A ticker thread sleeps 20 ms at a time; when it comes back LIMIT_S late, the
-process (a C call holding the GIL, a garbage collection, or the machine) stalled, and faulthandler, armed
-before every sleep, has already written every thread's stack from its own C thread (it needs no GIL).
+process (a thread holding the GIL, a garbage collection, or the machine) stalled, and the ticker takes every
+thread's stack at once (sys._current_frames: where they are just after it; a thread that spins is still in
+its loop). Not faulthandler's dump_traceback_later, which would catch them during the stall: it reads the
+frames of running threads without the GIL, and the suite crashed with a segmentation fault twice with it.
 The session's summary lists the stalls, longest first, with the test they fell in and those stacks, so a
 time-out in CI comes with what the process was doing instead of answering. A test that stalls the
 process on purpose says so with @pytest.mark.stalls("why"); its stalls are counted apart.
 """
 
-import faulthandler
 import os
-import tempfile
+import sys
 import threading
 import time
+import traceback
 
 LIMIT_S = 0.5
 TICK_S = 0.02
@@ -23,7 +25,7 @@ STACK_LINES = 60       # lines of stacks printed per stall
 
 
 class StallWatch:
-    """One per process (faulthandler has one timer): the plugin's, see watch()."""
+    """The session's is the plugin's, see watch()."""
 
     def __init__(self, limit_s=LIMIT_S):
         self.limit_s = limit_s
@@ -31,7 +33,6 @@ class StallWatch:
         self.expected = False   # the current test is marked stalls
         self.stalls = []   # (seconds, test, load average, stacks, expected: in a test marked stalls)
         self.threads = (0, "")
-        self._dump = tempfile.TemporaryFile()  # faulthandler writes to its descriptor, from its own thread
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="stall-watch", daemon=True)
 
@@ -41,8 +42,6 @@ class StallWatch:
     def stop(self):
         self._stop.set()
         self._thread.join(2.0)
-        faulthandler.cancel_dump_traceback_later()
-        self._dump.close()
 
     def at_test(self, nodeid, expected=False):
         self.test, self.expected = nodeid, expected
@@ -55,15 +54,11 @@ class StallWatch:
 
     def _run(self):
         while not self._stop.is_set():
-            mark = os.lseek(self._dump.fileno(), 0, os.SEEK_END)
-            faulthandler.dump_traceback_later(self.limit_s, file=self._dump)
             start = time.monotonic()
             self._stop.wait(TICK_S)
             late = time.monotonic() - start - TICK_S
-            faulthandler.cancel_dump_traceback_later()
             if late >= self.limit_s:
-                end = os.lseek(self._dump.fileno(), 0, os.SEEK_END)
-                stacks = os.pread(self._dump.fileno(), end - mark, mark).decode(errors="replace")
+                stacks = _stacks()
                 self.stalls.append((late, self.test, os.getloadavg()[0], stacks, self.expected))
 
     def summary(self):
@@ -71,14 +66,25 @@ class StallWatch:
         lines = [f"stall_watch: the test process stopped running for {self.limit_s} s or longer "
                  f"{len(unexpected)} time(s); most threads at a test's start: {self.threads[0]} ({self.threads[1]})"]
         for late, test, load, stacks, _ in sorted(unexpected, reverse=True)[:SHOWN]:
-            lines.append(f"  {late:.2f} s in {test} (load {load:.1f}); the threads' stacks when it had lasted "
-                         f"{self.limit_s} s:")
+            lines.append(f"  {late:.2f} s in {test} (load {load:.1f}); the threads' stacks just after it:")
             lines += ["    " + line for line in stacks.splitlines()[:STACK_LINES]]
         expected = [stall for stall in self.stalls if stall[4]]
         if expected:
             tests = sorted({stall[1] for stall in expected})
             lines.append(f"  and {len(expected)} in tests that stall on purpose: {', '.join(tests)}")
         return lines
+
+
+def _stacks():
+    names = {thread.ident: thread.name for thread in threading.enumerate()}
+    me = threading.get_ident()
+    lines = []
+    for ident, frame in sys._current_frames().items():
+        if ident == me:
+            continue
+        lines.append(f"thread {names.get(ident, ident)}:")
+        lines += [line.rstrip() for line in traceback.format_stack(frame)[-8:]]
+    return "\n".join(lines)
 
 
 _watch = None

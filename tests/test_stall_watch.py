@@ -24,12 +24,13 @@ def _hold_the_gil(seconds):
 
 @pytest.mark.stalls("holds the GIL to be seen doing it")
 def test_a_call_that_holds_the_gil_is_a_stall_with_its_stack(request):
-    watch = stall_watch.watch()   # the session's: faulthandler has one timer per process
+    watch = stall_watch.watch()   # the session's
     assert watch is not None, "pytest.ini loads the stall_watch plugin"
     before = len(watch.stalls)
     _hold_the_gil(1.5 * watch.limit_s)
     wait_for(lambda: len(watch.stalls) > before, 5, message="a stall recorded")
     late, test, _, stacks, expected = watch.stalls[-1]
     assert late >= watch.limit_s and test == request.node.nodeid and expected
-    assert "_hold_the_gil" in stacks  # the main thread's stack, written by faulthandler while it held the GIL
+    # The stacks just after the stall: the main thread is on in this test (waiting for the record).
+    assert "test_a_call_that_holds_the_gil_is_a_stall_with_its_stack" in stacks and "MainThread" in stacks
     assert any("on purpose" in line and request.node.nodeid in line for line in watch.summary())
