@@ -6,7 +6,7 @@ without running a thread. A ticker thread sleeps 20 ms at a time; when it comes 
 process (a thread holding the GIL, a garbage collection, or the machine) stalled, and the ticker takes every
 thread's stack at once (sys._current_frames: where they are just after it; a thread that spins is still in
 its loop). Not faulthandler's dump_traceback_later, which would catch them during the stall: it reads the
-frames of running threads without the GIL, and the suite crashed with a segmentation fault twice with it.
+frames of running threads without the GIL, and the suite crashed with a segmentation fault three times with it.
 The session's summary lists the stalls, longest first, with the test they fell in and those stacks, so a
 time-out in CI comes with what the process was doing instead of answering. A test that stalls the
 process on purpose says so with @pytest.mark.stalls("why"); its stalls are counted apart.
