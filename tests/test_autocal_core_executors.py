@@ -1,10 +1,12 @@
-"""autocal_core.executors.ThreadedExecutor against rclpy 7.1's MultiThreadedExecutor: three topics at 20 Hz
-(a table client's state, joints and diagnostics) into one node."""
+"""autocal_core.executors.ThreadedExecutor: three topics at 20 Hz (a table client's state, joints and
+diagnostics) into one node, every message taken without spinning.
+
+rclpy 7.1's own MultiThreadedExecutor spins there on a quiet machine (`python bench/executor_spin.py`: 98.7 %
+of a core, up to 7735 futures kept), but not always: beside a busy core it once took 2 % (the queue it
+resubmits from was empty when its turn came), so it is no control a test can count on."""
 
 import threading
 import time
-
-import pytest
 
 from rostest_support import wait_for
 
@@ -56,16 +58,3 @@ def test_every_message_is_taken_without_spinning(ros_context):
 
     received, sent, cpu_share, longest = _subscribed_at_20_hz(ros_context, ThreadedExecutor)
     assert received == sent and cpu_share < 0.5 and longest <= 8, (received, sent, cpu_share, longest)
-
-
-@pytest.mark.stalls("rclpy's executor holds the GIL")
-@pytest.mark.filterwarnings("ignore::pytest.PytestUnhandledThreadExceptionWarning")  # its spin thread, at shutdown
-def test_rclpys_multi_threaded_executor_spins_there(ros_context):
-    """The control (the reason ThreadedExecutor exists): the pinned rclpy's MultiThreadedExecutor submits a
-    queued callback again every turn and the spin thread holds the GIL, a core's worth of CPU (measured
-    once: 97 % of a core, futures up to 4969, 24 of 180 messages taken in 3 s; ThreadedExecutor 4 %, 3, all).
-    When a fixed rclpy is pinned this fails, and ThreadedExecutor can go."""
-    from rclpy.executors import MultiThreadedExecutor
-
-    received, sent, cpu_share, longest = _subscribed_at_20_hz(ros_context, MultiThreadedExecutor)
-    assert cpu_share > 0.5 or longest > 100, (received, sent, cpu_share, longest)
