@@ -1,4 +1,5 @@
-"""rclpy's MultiThreadedExecutor against autocal_core.executors.ThreadedExecutor: one node taking three topics
+"""rclpy's MultiThreadedExecutor against autocal_core.executors.ThreadedExecutor (measure() is also
+tests/test_autocal_core_executors.py's): one node taking three topics
 at 20 Hz (a table client's state, joints and diagnostics); prints each executor's CPU share, the longest list of
 futures it kept, and the messages it took.
 
