@@ -67,3 +67,52 @@ def test_the_interpreter_imports_no_pty_server():
     code = "import sys, rig_sim.esp301; print(sorted(m for m in sys.modules if m.startswith('rig_sim')))"
     loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert loaded.strip() == "['rig_sim', 'rig_sim.esp301', 'rig_sim.motion']"
+
+
+MNEMONICS = sorted({"PA", "PR", "MV", "OR", "DH", "VA", "AC", "AG", "JK", "TJ", "VU", "AU", "SL", "SR", "SN", "FP",
+                    "TP", "TV", "DP", "DV", "MD", "ID", "MO", "MF", "ST", "WS", "AB", "TS", "TE", "TB", "VE", "WT",
+                    "XX"})
+
+
+def _command_lines():
+    from hypothesis import strategies as st
+
+    number = st.one_of(
+        st.floats(allow_nan=True, allow_infinity=True).map(repr),
+        st.floats(min_value=-1e-6, max_value=1e-6).map(lambda v: f"{v:.3e}"),
+        st.sampled_from(["1e-300", "-1e-300", "1e300", "1e308", "+", "-", "0", "2", "", "?", "1.5.2", "x"]))
+    command = st.tuples(st.sampled_from(["", "0", "1", "2", "3", "9"]), st.sampled_from(MNEMONICS), number)
+    # Settings (tiny, huge) followed by a motion is where arithmetic breaks: drawn often, not left to chance.
+    setting = st.tuples(st.sampled_from(["1", "2"]), st.sampled_from(["VA", "AC", "AG", "JK", "TJ"]), number)
+    motion = st.tuples(st.sampled_from(["1", "2"]), st.sampled_from(["MV", "PA", "PR", "OR"]), number)
+    command = st.one_of(command, setting, motion)
+    return st.lists(st.lists(command.map("".join), min_size=1, max_size=6).map(";".join), min_size=1, max_size=8)
+
+
+def test_no_line_of_commands_makes_the_interpreter_raise():
+    """Property: any line a host may send (any command, axis and value: huge, tiny, NaN, garbage) is answered
+    or refused with an error code; the controller never raises, its positions stay finite, and it still
+    answers afterwards. (AC1e-300 then MV once ended in an OverflowError inside the motion planner.)"""
+    import math
+
+    from hypothesis import example, given, settings
+    from hypothesis import strategies as st
+
+    @settings(max_examples=300, deadline=None)
+    @example(["1AC1e-300;1MV+"], [0.0] * 8).via("seen once: an OverflowError in the velocity ramp")
+    @example(["2JK1e-300;2TJ2;2PA10"], [1.0] * 8).via("an S-curve window of 1e302 s")
+    @given(_command_lines(), st.lists(st.floats(min_value=0.0, max_value=100.0), min_size=8, max_size=8))
+    def check(lines, gaps):
+        esp, clock = controller()
+        esp.handle("MO")   # the motors on: the moves are run, not refused
+        for line, gap in zip(lines, gaps):
+            clock.t += gap
+            replies = esp.handle(line)
+            assert all(isinstance(r, str) for r in replies)
+            for axis in (1, 2):
+                position, velocity, _ = esp.axis_state(axis)
+                assert math.isfinite(position) and math.isfinite(velocity), (line, position, velocity)
+        assert esp.handle("VE?") == [esp.config.version]
+        assert all(isinstance(code, int) for code, _ in esp.errors())
+
+    check()

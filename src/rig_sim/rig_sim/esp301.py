@@ -26,7 +26,9 @@ stage; OR drives the stage at VA to the nearest home switch (one a turn, at phys
 of `home_period` from where it started: no unwinding, so a cable can stay wound), spends
 `home_search_s` there, and reads 0 (MD reads 0 while homing, motion commands raise n=30, ST
 raises n=20); TJ 1 = trapezoidal, 2 = S-curve (the trapezoid averaged over max(AC, AG) / JK,
-see rig_sim.motion), TJ while moving raises n=32; VA > VU raises n=10, AC/AG > AU n=11; motion on an
+see rig_sim.motion), TJ while moving raises n=32; VA > VU raises n=10, AC/AG > AU n=11, and a VA,
+AC, AG, JK, VU or AU below MIN_RATE_SETTING (1e-4 units/s^n, far below an encoder count a servo
+tick) n=01 (PARAMETER OUT OF RANGE): never a motion of 1e300 s, nor an overflow; motion on an
 unconfigured axis raises n=00; `ST` and `MO`/`MF` without axis act on all axes.
 """
 
@@ -72,6 +74,10 @@ AXIS_ERRORS = {
     32: "INVALID TRAJECTORY MODE FOR MOVING",
 }
 SERVO_TICK_S = 0.0004  # TB? timestamps count 400 us servo ticks
+# The smallest velocity, acceleration or jerk (units/s, /s^2, /s^3) a setting may have: the controller's
+# trajectory runs in whole encoder counts per servo tick, so a rate far below one count per tick is out of range
+# (PARAMETER OUT OF RANGE), never a motion that ends after 1e300 s.
+MIN_RATE_SETTING = 1.0e-4
 
 
 def error_text(code):
@@ -514,19 +520,14 @@ class Controller:
     def _set_parameter(self, mnemonic, axis, text, now):
         value = _number(text)
         s = axis.settings
+        if mnemonic in ("VA", "AC", "AG", "VU", "AU", "JK") and value < MIN_RATE_SETTING:
+            raise CommandError(axis.code(1))
         if mnemonic == "VA":
-            if value <= 0:
-                raise CommandError(axis.code(1))
             if value > s["max_velocity"]:
                 raise CommandError(axis.code(10))
         elif mnemonic in ("AC", "AG"):
-            if value <= 0:
-                raise CommandError(axis.code(1))
             if value > s["max_acceleration"]:
                 raise CommandError(axis.code(11))
-        elif mnemonic in ("VU", "AU", "JK"):
-            if value <= 0:
-                raise CommandError(axis.code(1))
         elif mnemonic == "TJ":
             if value not in (1, 2):
                 raise CommandError(axis.code(1))
