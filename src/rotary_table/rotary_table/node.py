@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import threading
 
 import rclpy
@@ -28,6 +29,7 @@ from rotary_table.table import KINDS, Table, TableConfig
 ACTIONS = {"home": Home, "move_to": MoveTo, "rotate": Rotate}
 # How often the senders of running goals are looked for in the ROS graph (s).
 WATCH_PERIOD = 0.05
+PORT_WATCH_S = 0.02   # s between looks for a port that does not exist yet (until the first connection)
 
 
 def _limit(name, default, text):
@@ -128,6 +130,9 @@ class RotaryTableNode(Node):
         self._servers = [self._action(kind) for kind in KINDS]
         self.create_service(Trigger, "table/stop", self._on_stop, callback_group=MutuallyExclusiveCallbackGroup())
         self.create_timer(config.poll_period, self._poll, callback_group=poller)
+        # Until the first connection the port is looked for every PORT_WATCH_S, not only at each poll: a
+        # simulator's pty (a run's start waits for the table) or an adapter plugged in connects as it appears.
+        self._port_watch = self.create_timer(PORT_WATCH_S, self._watch_port, callback_group=poller)
         # Not in the poller's group: a poll that takes its whole period (a slow controller, a loaded machine)
         # would leave the diagnostics timer never picked, and /diagnostics silent while the table runs.
         self.create_timer(p["diagnostics_period"], self._publish_diagnostics,
@@ -148,6 +153,12 @@ class RotaryTableNode(Node):
     def _poll(self):
         self.table.poll()
         self._publish_state()
+
+    def _watch_port(self):
+        if self.table.ever_connected or self.table.closing:
+            self._port_watch.cancel()
+        elif self.table.awaiting_port and os.path.exists(self.table.config.port):
+            self._poll()
 
     def _publish_state(self):
         snap = self.table.snapshot()
