@@ -39,6 +39,11 @@ EXPECT_MARGIN = 0.01
 # s between a home search's polls from the goal itself: how long the search takes, the table cannot know, and
 # the timer's polls (poll_period) would see its end up to a period late, at the start and the end of a run.
 HOME_POLL_S = 0.02
+# A poll at the profile's end that finds the motion not over yet (the line reached the controller late, a real
+# stage settling in position) is followed by the goal's own polls every FOLLOW_POLL_S for FOLLOW_S, not by the
+# timer's next one up to a period later.
+FOLLOW_POLL_S = 0.01
+FOLLOW_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -539,14 +544,17 @@ class Table:
 
         since must be taken after the command the wait is about has been sent: a poll started before it
         may read the axes as they were (a move done at its start position). expect: when (monotonic) the
-        motion profile says until() holds; the goal polls once then itself, and the timer's polls go on.
-        every: the goal polls itself whenever no poll has read the axes for that long (a motion whose end
-        no profile tells).
+        motion profile says until() holds; the goal polls once then itself (and every FOLLOW_POLL_S for
+        FOLLOW_S while until() does not hold), and the timer's polls go on. every: the goal polls itself
+        whenever no poll has read the axes for that long (a motion whose end no profile tells).
         """
         since = time.monotonic() if since is None else since
         deadline = time.monotonic() + timeout
+        every_until = math.inf
         while True:
             pause = self.poll_period
+            if every is not None and time.monotonic() > every_until:
+                every = None
             if every is not None:
                 due = self._status_time + every - time.monotonic()
                 if due <= 0:
@@ -559,6 +567,8 @@ class Table:
                     if self._status_time < expect:   # no poll has read the axes since the expected moment
                         self._poll_now()
                     expect = None                    # (its status is looked at below, without waiting)
+                    if every is None:
+                        every, every_until = FOLLOW_POLL_S, time.monotonic() + FOLLOW_S
             with self._cond:
                 seq, stop0, fault0 = self._status_seq, self._stop_seq, self._fault_seq
                 self._cond.wait_for(lambda: self._status_seq != seq or self._stop_seq != stop0
