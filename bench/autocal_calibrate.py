@@ -110,6 +110,7 @@ def phases(run, plan, started, ended):
              ("sensor port open", _log_time(logs / "imu_bridge.log", " open at ")),
              ("table connected", _log_time(logs / "rotary_table.log", "connected: ")),
              ("sequencer ready", _log_time(logs / "calib_sequencer.log", "ready: action")),
+             ("goal accepted", _log_time(logs / "calib_sequencer.log", "goal accepted")),
              ("run prepared", _log_time(logs / "calib_sequencer.log", " steps, planned ")),
              ("first step", first),
              ("solve sent", _log_time(logs / "calib_sequencer.log", "solve sent")),
