@@ -196,6 +196,10 @@ class Table:
     def ever_connected(self):
         return self._reconnects > 0
 
+    def port_appeared(self):
+        """The port awaited (awaiting_port) now exists: a poll connects."""
+        return self.awaiting_port and os.path.exists(self.config.port)
+
     def _axis_settings(self):
         lim = self.limits
         common = dict(max_speed=lim.max_speed, max_accel=max(lim.accel, lim.decel), speed=lim.travel_speed,
