@@ -34,8 +34,9 @@ CLIENT_GONE = -20
 
 # How far from home the outer axis' backstop target stays inside the wrap (deg).
 WRAP_MARGIN = 0.001
-# s after the motion profile's end that a goal polls itself (the controller's trajectory has ended by then).
-EXPECT_MARGIN = 0.01
+# s after the motion profile's end that a goal polls itself: the line's way to the controller (a poll that comes
+# too early is followed by others every FOLLOW_POLL_S, below).
+EXPECT_MARGIN = 0.003
 # s between a home search's polls from the goal itself: how long the search takes, the table cannot know, and
 # the timer's polls (poll_period) would see its end up to a period late, at the start and the end of a run.
 HOME_POLL_S = 0.02
