@@ -5,6 +5,7 @@ import sys
 
 import pytest
 
+from rig_sim import esp301
 from rig_sim.esp301 import AxisConfig, Controller, Esp301Config
 
 START = 100.0
@@ -69,9 +70,8 @@ def test_the_interpreter_imports_no_pty_server():
     assert loaded.strip() == "['rig_sim', 'rig_sim.esp301', 'rig_sim.motion']"
 
 
-MNEMONICS = sorted({"PA", "PR", "MV", "OR", "DH", "VA", "AC", "AG", "JK", "TJ", "VU", "AU", "SL", "SR", "SN", "FP",
-                    "TP", "TV", "DP", "DV", "MD", "ID", "MO", "MF", "ST", "WS", "AB", "TS", "TE", "TB", "VE", "WT",
-                    "XX"})
+# Every command the interpreter implements, and one it does not.
+MNEMONICS = sorted(esp301._AXIS_COMMANDS | esp301._NO_AXIS | {"XX"})
 
 
 def _command_lines():
