@@ -6,6 +6,7 @@ import pathlib
 
 import pytest
 
+from autocal_core import dds
 from rostest_support import NodeProcess, ros_environment
 
 # In-process rclpy (test nodes) must see the same profile as the node processes.
@@ -15,6 +16,10 @@ _ros = ros_environment()
 for _name in [k for k in os.environ if k.startswith("ROS_") and k not in _ros]:
     del os.environ[_name]
 os.environ.update({k: v for k, v in _ros.items() if k.startswith(("RMW_", "FASTRTPS_", "FASTDDS_", "ROS_"))})
+# ... with the lease of a node that serves (autocal_core.dds): the test process talks to every node of every
+# test, and each of them checks its liveliness once a lease; it is never killed under a goal it sent.
+_serving = str(dds.serving_profile(os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"]))
+os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = os.environ["FASTDDS_DEFAULT_PROFILES_FILE"] = _serving
 
 # The store's throwaway PostgreSQL cluster (pg_cluster, pg_url), one implementation: its package's fixtures.
 _spec = importlib.util.spec_from_file_location(
@@ -43,7 +48,7 @@ def node_processes(tmp_path):
     started = []
 
     def start(package, args=(), name=None, env=None, command=None):
-        proc = NodeProcess(package, args, name=name, env=env or ros_environment(), log_dir=tmp_path,
+        proc = NodeProcess(package, args, name=name, env=env, log_dir=tmp_path,
                            command=command)
         started.append(proc)
         return proc

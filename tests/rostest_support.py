@@ -7,6 +7,8 @@ import subprocess
 import threading
 import time
 
+from autocal_core import dds
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DDS_PROFILE = ROOT / "src" / "autocal" / "config" / "fastdds_localhost.xml"
 
@@ -143,10 +145,14 @@ class NodeProcess:
 
     def __init__(self, package, args=(), name=None, env=None, log_dir=None, command=None):
         self.command = command or [str(executable(package, name)), *map(str, args)]
+        if env is None:
+            # The package's own node gets the lease autocal gives it (autocal_core.dds); another command
+            # (a test's goal sender, an echo node) the profile's own.
+            env = ros_environment() if command else dds.environment_for(package, ros_environment())
         self.log_path = pathlib.Path(log_dir or "/tmp") / f"{name or package}-{os.getpid()}-{time.monotonic_ns()}.log"
         self._log = open(self.log_path, "wb")
         self.process = subprocess.Popen(
-            self.command, env=env or ros_environment(), stdout=self._log, stderr=subprocess.STDOUT,
+            self.command, env=env, stdout=self._log, stderr=subprocess.STDOUT,
             start_new_session=True)
 
     @property

@@ -75,7 +75,7 @@ class ConsoleRig:
             raise
 
     def start(self, package, *params):
-        process = NodeProcess(package, ["--ros-args", *params], env=ros_environment(), log_dir=self.tmp)
+        process = NodeProcess(package, ["--ros-args", *params], log_dir=self.tmp)
         self.processes.append(process)
         return process
 

@@ -15,6 +15,7 @@ import subprocess
 import time
 
 from ament_index_python.packages import PackageNotFoundError, get_package_prefix, get_package_share_directory
+from autocal_core import dds
 
 # Start order: the simulator first (its links must exist before the drivers open them).
 NODES = ("rig_sim", "imu_bridge", "rotary_table", "calib_solver", "calib_sequencer")
@@ -130,7 +131,7 @@ class Graph:
         log = open(self.log_dir / f"{package}.log", "wb")
         try:
             self.processes[package] = (subprocess.Popen(
-                command, env=self.env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                command, env=dds.environment_for(package, self.env), stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                 start_new_session=True, preexec_fn=_dies_with(os.getpid())), log)
         except OSError as exc:
             log.close()
