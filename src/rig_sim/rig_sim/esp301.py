@@ -29,7 +29,8 @@ raises n=20); TJ 1 = trapezoidal, 2 = S-curve (the trapezoid averaged over max(A
 see rig_sim.motion), TJ while moving raises n=32; VA > VU raises n=10, AC/AG > AU n=11, and a VA,
 AC, AG, JK, VU or AU below MIN_RATE_SETTING (1e-4 units/s^n, far below an encoder count a servo
 tick) n=01 (PARAMETER OUT OF RANGE): never a motion of 1e300 s, nor an overflow; motion on an
-unconfigured axis raises n=00; `ST` and `MO`/`MF` without axis act on all axes.
+unconfigured axis raises n=00; `ST` and `MO`/`MF` without axis act on all axes; a WT/WS wait
+beyond MAX_WAIT_MS (a 32-bit count of ms) raises n=7.
 """
 
 import collections
@@ -78,6 +79,9 @@ SERVO_TICK_S = 0.0004  # TB? timestamps count 400 us servo ticks
 # trajectory runs in whole encoder counts per servo tick, so a rate far below one count per tick is out of range
 # (PARAMETER OUT OF RANGE), never a motion that ends after 1e300 s.
 MIN_RATE_SETTING = 1.0e-4
+# The longest WT/WS wait (ms): the controller takes nn as a 32-bit count; a longer one is PARAMETER OUT OF RANGE
+# (n=7), never a clock pushed to infinity (WS1e308 then made every error's timestamp raise an OverflowError).
+MAX_WAIT_MS = 2**31 - 1
 
 
 def error_text(code):
@@ -393,7 +397,7 @@ class Controller:
             raise CommandError(6)
         if not rest:
             raise CommandError(38)
-        return ("wait", now + _number(rest, nonnegative=True) / 1000.0)
+        return ("wait", now + _wait_ms(rest) / 1000.0)
 
     def _query(self, mnemonic, axes, now):
         values = [self._query_axis(mnemonic, axis, now) for axis in axes]
@@ -443,7 +447,7 @@ class Controller:
             self._replan(axis, now, plan_stop(now, p, v, axis.settings["deceleration"]))
             return None
         if mnemonic == "WS":
-            delay = _number(params[0], nonnegative=True) / 1000.0 if params and params[0] else 0.0
+            delay = _wait_ms(params[0]) / 1000.0 if params and params[0] else 0.0
             end = axis.motion.end_time() if axis.configured else now
             if axis.homing:
                 end = max(end, axis.event[0])
@@ -541,6 +545,13 @@ class Controller:
                 raise CommandError(axis.code(1))
         s[_PARAMETERS[mnemonic]] = value
         return None
+
+
+def _wait_ms(text):
+    value = _number(text, nonnegative=True)
+    if value > MAX_WAIT_MS:
+        raise CommandError(7)
+    return value
 
 
 def _number(text, nonnegative=False):
