@@ -26,6 +26,11 @@ GOAL_ANSWER_GRACE_S = 3.0
 CLOSE_TIMEOUT_S = 5.0
 # A stop without an answer is asked again after this long (a second AB is harmless; a lost answer is not).
 STOP_ASK_AGAIN_S = 1.0
+# How long a server or publisher already seen in the graph may take to match this client's endpoints, s: it is
+# there, so waiting longer is not waiting on nothing. Seen in the suite's soak (one core busy): the table node
+# took the goal of `autocal table rotate` 6 s after the command started and never reached its readers within
+# its 5 s (no answer, feedback or status: the server knew the command's writers, not yet its readers).
+MATCH_TIMEOUT_S = 20.0
 
 
 class ClientError(RuntimeError):
@@ -118,10 +123,10 @@ class RigClient:
         """
         client = self.actions[name]
         self.wait(client.server_is_ready, timeout, f"no action server {client._action_name}", alive, interval=0.01)
-        # Unanswered within timeout (matching can take longer still on a loaded machine: seen in the soak, the
-        # sequencer's "failed to send response" to every probe): the goal goes all the same, as before the
-        # probe, and send_goal's fallbacks (feedback, the status topic) follow it.
-        services.served(self._probes[name], timeout)
+        # The server is there: its answer is waited for MATCH_TIMEOUT_S at least. Unanswered even then (seen
+        # in the soak, the sequencer's "failed to send response" to every probe): the goal goes all the same,
+        # as before the probe, and send_goal's fallbacks (feedback, the status topic) follow it.
+        services.served(self._probes[name], max(timeout, MATCH_TIMEOUT_S))
         return client
 
     def send_goal(self, name, goal, feedback=None, timeout=10.0, alive=lambda: None):

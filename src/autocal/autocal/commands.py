@@ -671,7 +671,7 @@ def _client(args):
 
 
 def table(args):
-    from autocal.client import ClientError
+    from autocal.client import MATCH_TIMEOUT_S, ClientError
     from calib_interfaces.action import Home, MoveTo, Rotate
     client = _client(args)
     handle = None
@@ -684,9 +684,13 @@ def table(args):
             print(f"stop: {answer.message or ('ok' if answer.success else 'failed')}")
             return 0 if answer.success else 1
         if args.table_command == "state":
+            missing = ("no table/state publisher within 5 s: is the rotary_table node running "
+                       f"(ROS_DOMAIN_ID {os.environ['ROS_DOMAIN_ID']})?")
             try:
-                client.wait(lambda: client.table_state, 5.0, "no table/state within 5 s: is the rotary_table "
-                            f"node running (ROS_DOMAIN_ID {os.environ['ROS_DOMAIN_ID']})?")
+                client.wait(lambda: client.table_state or client.node.count_publishers("table/state"), 5.0, missing)
+                # Its publisher is there: its first state may take a while to reach a client just started.
+                client.wait(lambda: client.table_state, MATCH_TIMEOUT_S, "the table node publishes table/state, "
+                            "but no state reached this command")
             except ClientError as exc:
                 raise UserError(str(exc)) from None
             s = client.table_state
