@@ -103,6 +103,7 @@ def test_no_line_of_commands_makes_the_interpreter_raise():
     @example(["2JK1e-300;2TJ2;2PA10"], [1.0] * 8).via("an S-curve window of 1e302 s")
     @example(["AB0.0", "WS1e308;1OR7.0"], [0.0] * 8).via("seen in a soak: a wait of 1e308 ms, then an error's "
                                                          "timestamp at an infinite clock")
+    @example(["AB0.0", "0DH1.3407807929942597e+155", "1PA0.0"], [0.0] * 8).via("a move of 1e155 deg")
     @given(_command_lines(), st.lists(st.floats(min_value=0.0, max_value=100.0), min_size=8, max_size=8))
     def check(lines, gaps):
         esp, clock = controller()

@@ -30,7 +30,8 @@ see rig_sim.motion), TJ while moving raises n=32; VA > VU raises n=10, AC/AG > A
 AC, AG, JK, VU or AU below MIN_RATE_SETTING (1e-4 units/s^n, far below an encoder count a servo
 tick) n=01 (PARAMETER OUT OF RANGE): never a motion of 1e300 s, nor an overflow; motion on an
 unconfigured axis raises n=00; `ST` and `MO`/`MF` without axis act on all axes; a WT/WS wait
-beyond MAX_WAIT_MS (a 32-bit count of ms) raises n=7.
+beyond MAX_WAIT_MS (a 32-bit count of ms) raises n=7, a PA/PR target or a DH value beyond MAX_POSITION
+n=01.
 """
 
 import collections
@@ -82,6 +83,9 @@ MIN_RATE_SETTING = 1.0e-4
 # The longest WT/WS wait (ms): the controller takes nn as a 32-bit count; a longer one is PARAMETER OUT OF RANGE
 # (n=7), never a clock pushed to infinity (WS1e308 then made every error's timestamp raise an OverflowError).
 MAX_WAIT_MS = 2**31 - 1
+# The largest position a PA/PR target or a DH value may name (units): far beyond any stage's travel, far below
+# where a motion's arithmetic overflows (DH1.3e155 then PA0 made a move of 1e155 deg: OverflowError).
+MAX_POSITION = 1.0e9
 
 
 def error_text(code):
@@ -461,6 +465,8 @@ class Controller:
             raise CommandError(axis.code(0))
         if mnemonic == "DH":
             value = _number(params[0])
+            if abs(value) > MAX_POSITION:
+                raise CommandError(axis.code(1))
             if self.moving(axis, now):
                 raise CommandError(27)
             axis.origin = axis.motion.state(now)[0] - value
@@ -492,6 +498,8 @@ class Controller:
             axis.event = (max(axis.motion.end_time(), now) + self.config.home_search_s, "home")
             return None
         target = value + axis.origin if mnemonic == "PA" else axis.motion.target() + value
+        if abs(value) > MAX_POSITION or abs(target - axis.origin) > MAX_POSITION:
+            raise CommandError(axis.code(1))
         if target > s["right_limit"] + axis.origin:
             raise CommandError(axis.code(6))
         if target < s["left_limit"] + axis.origin:
