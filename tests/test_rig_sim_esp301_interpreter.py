@@ -89,14 +89,34 @@ def _command_lines():
     return st.lists(st.lists(command.map("".join), min_size=1, max_size=6).map(";".join), min_size=1, max_size=8)
 
 
+def gaps_between_lines():
+    """The seconds between the lines of an example (the controller's clock runs between them)."""
+    from hypothesis import strategies as st
+    return st.lists(st.floats(min_value=0.0, max_value=100.0), min_size=8, max_size=8)
+
+
+def interpret(lines, gaps):
+    """The property's body: every line is answered or refused, positions stay finite, the controller answers."""
+    import math
+    esp, clock = controller()
+    esp.handle("MO")   # the motors on: the moves are run, not refused
+    for line, gap in zip(lines, gaps):
+        clock.t += gap
+        replies = esp.handle(line)
+        assert all(isinstance(r, str) for r in replies)
+        for axis in (1, 2):
+            position, velocity, _ = esp.axis_state(axis)
+            assert math.isfinite(position) and math.isfinite(velocity), (line, position, velocity)
+    assert esp.handle("VE?") == [esp.config.version]
+    assert all(isinstance(code, int) for code, _ in esp.errors())
+
+
 def test_no_line_of_commands_makes_the_interpreter_raise():
     """Property: any line a host may send (any command, axis and value: huge, tiny, NaN, garbage) is answered
     or refused with an error code; the controller never raises, its positions stay finite, and it still
-    answers afterwards. (AC1e-300 then MV once ended in an OverflowError inside the motion planner.)"""
-    import math
-
+    answers afterwards. (AC1e-300 then MV once ended in an OverflowError inside the motion planner.)
+    More examples than the suite's 300: tools/fuzz_esp301.py."""
     from hypothesis import example, given, settings
-    from hypothesis import strategies as st
 
     @settings(max_examples=300, deadline=None)
     @example(["1AC1e-300;1MV+"], [0.0] * 8).via("seen once: an OverflowError in the velocity ramp")
@@ -104,18 +124,8 @@ def test_no_line_of_commands_makes_the_interpreter_raise():
     @example(["AB0.0", "WS1e308;1OR7.0"], [0.0] * 8).via("seen in a soak: a wait of 1e308 ms, then an error's "
                                                          "timestamp at an infinite clock")
     @example(["AB0.0", "0DH1.3407807929942597e+155", "1PA0.0"], [0.0] * 8).via("a move of 1e155 deg")
-    @given(_command_lines(), st.lists(st.floats(min_value=0.0, max_value=100.0), min_size=8, max_size=8))
+    @given(_command_lines(), gaps_between_lines())
     def check(lines, gaps):
-        esp, clock = controller()
-        esp.handle("MO")   # the motors on: the moves are run, not refused
-        for line, gap in zip(lines, gaps):
-            clock.t += gap
-            replies = esp.handle(line)
-            assert all(isinstance(r, str) for r in replies)
-            for axis in (1, 2):
-                position, velocity, _ = esp.axis_state(axis)
-                assert math.isfinite(position) and math.isfinite(velocity), (line, position, velocity)
-        assert esp.handle("VE?") == [esp.config.version]
-        assert all(isinstance(code, int) for code, _ in esp.errors())
+        interpret(lines, gaps)
 
     check()
