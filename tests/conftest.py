@@ -1,8 +1,11 @@
 """Test-wide fixtures: every ROS participant of a test run stays on loopback in the run's own domain."""
 
+import faulthandler
+import gc
 import importlib.util
 import os
 import pathlib
+import sys
 
 import pytest
 
@@ -30,6 +33,29 @@ _spec.loader.exec_module(_store_fixtures)
 pg_cluster, pg_url = _store_fixtures.pg_cluster, _store_fixtures.pg_url
 
 
+# A test still running after HANG_S s ends the run with every thread's stack, even when it hangs holding the GIL
+# (pytest-timeout's thread then never runs: seen in a soak, a garbage collection inside the Fast DDS deadlock).
+# faulthandler's watchdog is a C thread: it needs no GIL to print the stacks and exit. (Reading running threads'
+# frames without the GIL can crash, tests/stall_watch.py: here only when the run is ending anyway.)
+HANG_S = float(os.environ.get("AUTOCAL_TEST_HANG_S", "900"))   # the variable: tests/test_hang_watchdog.py
+
+
+def _stderr_fd(config):
+    """The run's own stderr: while a test runs, pytest's capture points fd 2 at a file that an exit loses."""
+    capture = getattr(config.pluginmanager.getplugin("capturemanager"), "_global_capturing", None)
+    saved = getattr(getattr(capture, "err", None), "targetfd_save", None)
+    return saved if isinstance(saved, int) else sys.__stderr__.fileno()
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    faulthandler.dump_traceback_later(HANG_S, exit=True, file=_stderr_fd(item.config))
+    try:
+        yield
+    finally:
+        faulthandler.cancel_dump_traceback_later()
+
+
 @pytest.fixture
 def ros_context():
     """A private rclpy context for the test's own nodes, shut down afterwards."""
@@ -39,7 +65,13 @@ def ros_context():
     context = Context()
     rclpy.init(context=context)
     yield context
+    # What the test left (action clients, nodes in reference cycles) is collected now, while the context is
+    # valid, not by a garbage collection in a later test; then the context's DDS participant is deleted. A
+    # participant left alive checks the liveliness of every later test's nodes, one side of the Fast DDS
+    # deadlock (autocal_core/dds.py), and a collection of its objects then hung in it (soaks, 2026-12-24).
+    gc.collect()
     rclpy.try_shutdown(context=context)
+    context.destroy()
 
 
 @pytest.fixture

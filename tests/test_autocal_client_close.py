@@ -4,6 +4,8 @@ import threading
 import time
 
 from autocal.client import RigClient
+from participant_count import participants as _participants
+from rostest_support import wait_for
 
 
 class _BlockingHook:
@@ -31,7 +33,11 @@ def test_close_returns_within_its_time_out_when_the_teardown_blocks():
     assert client.close() is True
 
 
-def test_close_of_a_healthy_client_says_it_finished():
+def test_close_of_a_healthy_client_says_it_finished_and_deletes_its_participant():
+    # Its action clients, left by destroy_node, held the node, the context and the participant alive until a
+    # garbage collection (in the suite's soak, one in a later test hung in the Fast DDS deadlock).
+    before = _participants()
     client = RigClient(name="autocal_close_test_ok")
+    assert _participants() == before + 1
     assert client.close() is True
-    assert not client.context.ok()
+    wait_for(lambda: _participants() == before, 5, message="the client's DDS participant to be deleted")

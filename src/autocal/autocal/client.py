@@ -197,8 +197,15 @@ class RigClient:
         def teardown():
             try:
                 self.executor.shutdown(timeout_sec=1.0)
+                # The action clients first: destroy_node leaves them, and each holds the node, the node the
+                # context, the context its DDS participant, alive until a garbage collection in some later
+                # thread (in the test process, a participant left so checked every peer's liveliness and hung
+                # a collection in the deadlock above).
+                for client in self.actions.values():
+                    client.destroy()
                 self.node.destroy_node()
                 rclpy.try_shutdown(context=self.context)
+                self.context.destroy()
                 self._thread.join(2.0)
             finally:
                 self._closed.set()
