@@ -131,8 +131,8 @@ class Graph:
         log = open(self.log_dir / f"{package}.log", "wb")
         try:
             self.processes[package] = (subprocess.Popen(
-                command, env=dds.environment_for(package, self.env), stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                start_new_session=True, preexec_fn=_dies_with(os.getpid())), log)
+                command, env=dds.environment_for(package, self.env), stdout=log, stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL, start_new_session=True, preexec_fn=_dies_with(os.getpid())), log)
         except OSError as exc:
             log.close()
             raise GraphError(f"cannot start {package}: {exc}") from exc
