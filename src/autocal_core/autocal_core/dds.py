@@ -18,7 +18,8 @@ import pathlib
 import tempfile
 import xml.etree.ElementTree as ElementTree
 
-__all__ = ["SERVING_NODES", "SERVING_LEASE_S", "SERVING_ANNOUNCEMENT_S", "serving_profile", "environment_for"]
+__all__ = ["SERVING_NODES", "SERVING_LEASE_S", "SERVING_ANNOUNCEMENT_S", "ProfileError", "serving_profile",
+           "environment_for"]
 
 SERVING_LEASE_S = 5.0
 SERVING_ANNOUNCEMENT_S = 0.5     # ten announcements a lease: a loaded machine delaying a few drops nobody
