@@ -10,7 +10,7 @@ import sys
 import pytest
 
 from autocal_core import dds
-from rostest_support import NodeProcess, ros_environment
+from rostest_support import NodeProcess, ros_environment, stop_spinning
 
 # In-process rclpy (test nodes) must see the same profile as the node processes.
 if not os.environ.get("ROS_DOMAIN_ID"):
@@ -104,6 +104,5 @@ def spinning_node(ros_context):
     thread = threading.Thread(target=executor.spin, daemon=True)
     thread.start()
     yield node
-    executor.shutdown()
-    thread.join(5)
+    stop_spinning(executor, thread)
     node.destroy_node()

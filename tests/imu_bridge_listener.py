@@ -11,6 +11,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from imu_bridge.decoder import encode_frame
 
+from rostest_support import stop_spinning
+
 
 class Listener:
     """A test node subscribed to the bridge's topics; spins in a thread; keeps every message."""
@@ -53,7 +55,9 @@ class Listener:
         return {kv.key: kv.value for kv in status.values}, status.level, status.message
 
     def close(self):
-        self.executor.shutdown()
+        # The spin thread leaves the executor before the node and the context go (the context is destroyed
+        # after the test: a thread still spinning then raised InvalidHandle from context.ok()).
+        stop_spinning(self.executor, self.thread)
         self.node.destroy_node()
 
     def diagnostic_values(self):

@@ -99,6 +99,17 @@ def call_until_answered(client, request, timeout=30.0, processes=()):
                 raise TimeoutError(f"no answer of {client.srv_name} in {timeout} s") from None
 
 
+def stop_spinning(executor, thread, timeout=5.0):
+    """Shuts a test's executor down and waits for the thread that spun it to leave, before its nodes and its
+    context go: a thread still in spin() when the ros_context fixture destroys the context raises
+    InvalidHandle from context.ok() (a warning of the test that follows), and destroying a node under a
+    spinning executor can deadlock rclpy. A thread that does not leave is an error of the test."""
+    executor.shutdown(timeout_sec=timeout)
+    thread.join(timeout)
+    if thread.is_alive():
+        raise RuntimeError(f"the test's executor did not stop spinning within {timeout:g} s")
+
+
 def wait_until_answering(node, client, server_node, timeout=30.0, processes=()):
     """A service client (of node, spinning elsewhere) whose server has matched it: the first answer reaches it.
 
@@ -198,7 +209,7 @@ class Spinning:
         self.thread.start()
 
     def close(self, timeout=5.0):
-        self.executor.shutdown(timeout_sec=timeout)
+        stop_spinning(self.executor, self.thread, timeout)
 
     def __enter__(self):
         return self

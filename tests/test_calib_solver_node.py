@@ -10,7 +10,7 @@ from rclpy.node import Node
 from calib_interfaces.srv import Solve
 from calib_solver import observations, synthetic
 from autocal_core import calibration
-from rostest_support import wait_for, wait_until_answering
+from rostest_support import stop_spinning, wait_for, wait_until_answering
 
 
 @pytest.fixture
@@ -28,9 +28,8 @@ def client(ros_context, node_processes):
         future = cli.call_async(Solve.Request(**fields))
         return wait_for(future.result, 60, message="solve response", processes=[proc])
     yield call, proc
-    executor.shutdown()
+    stop_spinning(executor, thread)
     node.destroy_node()
-    thread.join(5)
 
 
 def _observation_file(tmp_path):

@@ -15,7 +15,7 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-from rostest_support import call_until_answered, wait_for
+from rostest_support import call_until_answered, stop_spinning, wait_for
 from rig_sim.rig import RigOptions, SimulatedRig
 
 
@@ -94,9 +94,8 @@ def test_table_fault_changes_while_running(node_processes, tmp_path, ros_context
             assert set_fault("").successful
             assert ask(port, "VE?") == "ESP301 Version 1.1.1 16/01/14"
     finally:
-        executor.shutdown()
+        stop_spinning(executor, spinner)
         node.destroy_node()
-        spinner.join(5)
 
 
 def test_library_rig_shares_one_clock_and_cleans_up(tmp_path):
