@@ -104,9 +104,15 @@ def phases(run, plan, started, ended):
           f"{ended - last:.2f} s")
     excess = sorted(((ends[p.step.index] - starts[p.step.index] - p.duration, p.step.index, p.step.command)
                      for p in plan.steps if p.step.index in ends), reverse=True)
-    print("steps beyond their plan: " + ", ".join(f"{i} {c} {e:+.2f} s" for e, i, c in excess[:6]))
+    print("steps beyond their plan: " + ", ".join(f"{i} {c} {e:+.2f} s" for e, i, c in excess))
     logs = run / "logs"
-    marks = [("sequencer ready", _log_time(logs / "calib_sequencer.log", "ready: action")),
+    marks = [("simulator's ports", _log_time(logs / "rig_sim.log", "table (ESP301) at")),
+             ("sensor port open", _log_time(logs / "imu_bridge.log", " open at ")),
+             ("table connected", _log_time(logs / "rotary_table.log", "connected: ")),
+             ("sequencer ready", _log_time(logs / "calib_sequencer.log", "ready: action")),
+             ("goal accepted", _log_time(logs / "calib_sequencer.log", "goal accepted")),
+             ("run prepared", _log_time(logs / "calib_sequencer.log", " steps, planned ")),
+             ("first step", first),
              ("solve sent", _log_time(logs / "calib_sequencer.log", "solve sent")),
              ("solved", _log_time(logs / "calib_solver.log", "solved ")),
              ("steps done", _log_time(logs / "calib_sequencer.log", "steps done"))]

@@ -77,6 +77,10 @@ if [ "$(cat "$stamps/colcon" 2>/dev/null)" != "$src_hash" ] || [ ! -f install/se
         say "colcon build failed; the full log is $stamps/colcon.log"
         exit 1
     fi
+    # The installed modules byte-compiled once here: with PYTHONDONTWRITEBYTECODE set (setuptools then skips
+    # it too) every node would compile its own modules from source at each start, on a run's critical path
+    # (0.07-0.1 s of CPU for the sequencer's and the solver's: README, "Where a run's wall time goes").
+    "$venv/bin/python" -m compileall -q -j 0 install >/dev/null
     echo "$src_hash" >"$stamps/colcon"
 fi
 

@@ -34,5 +34,7 @@ setup(
     maintainer_email="autocal@example.invalid",
     description="Calibration procedures run as a ROS 2 action and recorded to MCAP.",
     license="MIT",
-    entry_points={"console_scripts": [f"calib_sequencer = {PACKAGE}.node:main"]},
+    # A plain script, not a console_scripts entry point: setuptools' wrapper of one imports importlib.metadata
+    # to find it, 20 ms of CPU at every start (README, "Where a run's wall time goes").
+    scripts=[f"scripts/{PACKAGE}"],
 )

@@ -33,5 +33,7 @@ setup(
     maintainer_email="autocal@example.invalid",
     description="The sensor unit's UART frames as standard ROS 2 IMU data.",
     license="MIT",
-    entry_points={"console_scripts": [f"imu_bridge = {PACKAGE}.node:main"]},
+    # A plain script, not a console_scripts entry point: setuptools' wrapper of one imports importlib.metadata
+    # to find it, 20 ms of CPU at every start (README, "Where a run's wall time goes").
+    scripts=[f"scripts/{PACKAGE}"],
 )

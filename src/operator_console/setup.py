@@ -26,5 +26,7 @@ setup(
     maintainer_email="autocal@example.invalid",
     description="The operator console: the rig in a browser, served by the graph.",
     license="MIT",
-    entry_points={"console_scripts": [f"{PACKAGE} = {PACKAGE}.node:main"]},
+    # A plain script, not a console_scripts entry point: setuptools' wrapper of one imports importlib.metadata
+    # to find it, 20 ms of CPU at every start (README, "Where a run's wall time goes").
+    scripts=[f"scripts/{PACKAGE}"],
 )

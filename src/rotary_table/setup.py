@@ -33,5 +33,7 @@ setup(
     maintainer_email="autocal@example.invalid",
     description="The Newport ESP301 two-axis rotary table as ROS 2 actions.",
     license="MIT",
-    entry_points={"console_scripts": [f"rotary_table = {PACKAGE}.node:main"]},
+    # A plain script, not a console_scripts entry point: setuptools' wrapper of one imports importlib.metadata
+    # to find it, 20 ms of CPU at every start of the node (README, "Where a run's wall time goes").
+    scripts=[f"scripts/{PACKAGE}"],
 )

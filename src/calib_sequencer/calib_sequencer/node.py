@@ -68,6 +68,10 @@ class Sequencer(Node):
             goal_callback=self._on_goal, cancel_callback=lambda _: CancelResponse.ACCEPT,
             callback_group=self.callbacks)
         self.io.create_timer(0.5, self.recording.discover)
+        # The rig's nodes' parameter clients, made as the nodes appear: matched by the time a run reads them.
+        self._parameter_clients = parameters.ParameterClients(self, skip=(self.io.get_name(),),
+                                                              callback_group=self.callbacks)
+        self.create_timer(0.2, self._parameter_clients.refresh, callback_group=self.callbacks)
         self.io.create_timer(0.1, self.recording.flush)
         self.create_timer(1.0, self._publish_diagnostics, callback_group=self.callbacks)
         self.get_logger().info("ready: action calibration/run_procedure")
@@ -131,6 +135,7 @@ class Sequencer(Node):
         if not self._busy.acquire(blocking=False):
             goal_handle.abort()
             return RunProcedure.Result(success=False, message="a run is in progress")
+        self.get_logger().info("run_procedure goal accepted: preparing its run")
         self.recording.arm(True)    # the run's subscriptions match their publishers while it is prepared
         try:
             return self._execute_locked(goal_handle)
@@ -184,7 +189,7 @@ class Sequencer(Node):
         if self.layout is None:
             raise run_module.Abort(f"no valid layout ({self._param('layout_file') or 'scc4.yaml'}): see the node's log")
         self._rig_parameters = parameters.graph_parameters(
-            self, skip=(self.io.get_name(),), callback_group=self.callbacks, closing=lambda: self._closing,
+            self._parameter_clients, closing=lambda: self._closing,
             timeout=parameters.timing_value(self, "server_timeout"), expect=("rotary_table",))
         own = {n: self._param(f"table.{procedure_module.PARAMETER_OF[n]}") for n in procedure_module.LIMIT_NAMES}
         limits = procedure_module.table_limits(own, parameters.of_node(self._rig_parameters, "rotary_table"))

@@ -1,6 +1,7 @@
 """The sequencer's parameters, and those of every node of the rig read through their parameter services."""
 
 import concurrent.futures
+import threading
 import time
 
 from rcl_interfaces.srv import GetParameters, ListParameters
@@ -75,46 +76,78 @@ def _query(lister, getter, timeout, closing):
     return found
 
 
-def _parameter_nodes(node, skip):
+def _parameter_nodes(node, skip, known=()):
     """(name, namespace) of every node of the rig, but those in skip, that offers parameter services.
 
     The rig is the asking node's namespace (--rig): another rig's nodes in the same domain are not asked.
-    A command-line client may offer no parameter services.
+    A command-line client may offer no parameter services. known: nodes taken as they are, without asking
+    the graph for their services again.
     """
     return [(name, namespace) for name, namespace in node.get_node_names_and_namespaces()
             if namespace == node.get_namespace() and name not in skip and not name.startswith("_")
-            and any(service.endswith("/get_parameters") for service, _ in
-                    node.get_service_names_and_types_by_node(name, namespace))]
+            and ((name, namespace) in known
+                 or any(service.endswith("/get_parameters") for service, _ in
+                        node.get_service_names_and_types_by_node(name, namespace)))]
 
 
-def graph_parameters(node, skip=(), callback_group=None, closing=lambda: False, timeout=1.0, expect=()):
-    """node path -> parameters of every node of the graph that offers parameter services, `node` included.
+class ParameterClients:
+    """The clients of the rig's nodes' parameter services, made as each node is first seen and kept.
 
-    The nodes are asked all at once: one after the other, discovering each node's parameter services
-    added a second or two to every run's start. skip: node names not to ask (the asking process' own).
+    A client made at the moment of its call loses the first answers while the server matches it
+    (autocal_core.services: asked again after 0.2 s, twice per node, list then get): made ahead (refresh(),
+    from a timer while the sequencer is idle), a run's start reads every node's parameters at once.
+    skip: node names not to ask (the asking process' own).
+    """
+
+    def __init__(self, node, skip=(), callback_group=None):
+        self.node, self.callback_group = node, callback_group
+        self.skip = set(skip) | {node.get_name()}
+        self._made = {}
+        self._lock = threading.Lock()
+
+    def targets(self):
+        with self._lock:
+            known = set(self._made)
+        return _parameter_nodes(self.node, self.skip, known)
+
+    def refresh(self):
+        """Makes the clients of the nodes seen for the first time (the graph is asked for new nodes' services
+        only)."""
+        for target in self.targets():
+            self.of(target)
+
+    def of(self, target):
+        """(list_parameters, get_parameters) clients of a (name, namespace) node."""
+        with self._lock:
+            made = self._made.get(target)
+            if made is None:
+                name, namespace = target
+                base = f"{namespace.rstrip('/')}/{name}"
+                made = (self.node.create_client(ListParameters, f"{base}/list_parameters",
+                                                callback_group=self.callback_group),
+                        self.node.create_client(GetParameters, f"{base}/get_parameters",
+                                                callback_group=self.callback_group))
+                self._made[target] = made
+            return made
+
+
+def graph_parameters(clients, closing=lambda: False, timeout=1.0, expect=()):
+    """node path -> parameters of every node of the rig that offers parameter services, the asking node's too.
+
+    The nodes are asked all at once (ParameterClients: their clients made ahead): one after the other,
+    discovering each node's parameter services added a second or two to every run's start.
     expect: node names the run needs (the table's limits): their parameter services are waited for up to
     `timeout`, since discovery of a node and of its services arrive apart, and late on a loaded machine.
     """
-    skip = set(skip) | {node.get_name()}
+    node = clients.node
     deadline = time.monotonic() + timeout
-    targets = _parameter_nodes(node, skip)
+    targets = clients.targets()
     while (not set(expect) <= {name for name, _ in targets} and time.monotonic() < deadline and not closing()):
         time.sleep(0.05)  # polls the graph: rclpy offers no wait for a node's services
-        targets = _parameter_nodes(node, skip)
-
-    def clients(name, namespace):
-        base = f"{namespace.rstrip('/')}/{name}"
-        return (node.create_client(ListParameters, f"{base}/list_parameters", callback_group=callback_group),
-                node.create_client(GetParameters, f"{base}/get_parameters", callback_group=callback_group))
-
-    made = {target: clients(*target) for target in targets}
-    try:
-        with concurrent.futures.ThreadPoolExecutor(max_workers=max(1, len(targets))) as pool:
-            answers = dict(zip(targets, pool.map(lambda t: _query(*made[t], timeout, closing), targets)))
-    finally:
-        for lister, getter in made.values():
-            node.destroy_client(lister)
-            node.destroy_client(getter)
+        targets = clients.targets()
+    made = {target: clients.of(target) for target in targets}
+    with concurrent.futures.ThreadPoolExecutor(max_workers=max(1, len(targets))) as pool:
+        answers = dict(zip(targets, pool.map(lambda t: _query(*made[t], timeout, closing), targets)))
     found = {}
     for (name, namespace), values in answers.items():
         if values:

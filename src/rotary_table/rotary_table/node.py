@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 import threading
 
 import rclpy
 from calib_interfaces.action import Home, MoveTo, Rotate
 from calib_interfaces.msg import TableState
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.exceptions import ParameterException
@@ -21,6 +20,7 @@ from std_srvs.srv import Trigger
 from autocal_core import teardown
 from autocal_core.executors import ThreadedExecutor
 from autocal_core.params import Param, declare
+from rotary_table import messages
 from rotary_table.limits import ABSOLUTE_BOUNDS, PARAMETER_OF, Limits, LimitsConfigError
 from rotary_table.senders import Senders
 from rotary_table.table import KINDS, Table, TableConfig
@@ -28,6 +28,7 @@ from rotary_table.table import KINDS, Table, TableConfig
 ACTIONS = {"home": Home, "move_to": MoveTo, "rotate": Rotate}
 # How often the senders of running goals are looked for in the ROS graph (s).
 WATCH_PERIOD = 0.05
+PORT_WATCH_S = 0.02   # s between looks for a port that did not exist yet (until the first connection)
 
 
 def _limit(name, default, text):
@@ -77,10 +78,6 @@ INTERNAL = {**{limit: param for limit, param in PARAMETER_OF.items()},
 
 
 
-def _f(value):
-    return f"{value:.4f}"
-
-
 class _GoalLink:
     """A goal's action handle as the table core sees it: cancel requests in, feedback out."""
 
@@ -128,6 +125,8 @@ class RotaryTableNode(Node):
         self._servers = [self._action(kind) for kind in KINDS]
         self.create_service(Trigger, "table/stop", self._on_stop, callback_group=MutuallyExclusiveCallbackGroup())
         self.create_timer(config.poll_period, self._poll, callback_group=poller)
+        # Until the first connection, a port that appears is connected at once, not at the next poll.
+        self._port_watch = self.create_timer(PORT_WATCH_S, self._watch_port, callback_group=poller)
         # Not in the poller's group: a poll that takes its whole period (a slow controller, a loaded machine)
         # would leave the diagnostics timer never picked, and /diagnostics silent while the table runs.
         self.create_timer(p["diagnostics_period"], self._publish_diagnostics,
@@ -149,54 +148,21 @@ class RotaryTableNode(Node):
         self.table.poll()
         self._publish_state()
 
+    def _watch_port(self):
+        if self.table.ever_connected or self.table.closing:
+            self._port_watch.cancel()
+        elif self.table.port_appeared():
+            self._poll()
+
     def _publish_state(self):
-        snap = self.table.snapshot()
-        msg = TableState()
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.connected = snap.connected
-        if snap.status is not None:
-            i, o = snap.status[self.table.inner], snap.status[self.table.outer]
-            msg.inner_position, msg.outer_position = i.position, o.position
-            msg.inner_velocity, msg.outer_velocity = i.velocity, o.velocity
-            msg.inner_moving, msg.outer_moving = not i.done, not o.done
-            msg.motors_on = i.motor_on and o.motor_on
-            joints = JointState()
-            joints.header.stamp = msg.header.stamp
-            joints.name = ["inner_axis", "outer_axis"]
-            joints.position = [math.radians(i.position), math.radians(o.position)]
-            joints.velocity = [math.radians(i.velocity), math.radians(o.velocity)]
+        stamp = self.get_clock().now().to_msg()
+        state, joints = messages.table_state(self.table.snapshot(), self.table.inner, self.table.outer, stamp)
+        if joints is not None:
             self.joint_pub.publish(joints)
-        msg.outer_wrap = snap.wrap
-        msg.active_goal = snap.active_goal
-        msg.last_error_code, msg.last_error_text = snap.last_error
-        msg.stop_count = snap.stops
-        self.state_pub.publish(msg)
+        self.state_pub.publish(state)
 
     def _publish_diagnostics(self):
-        snap = self.table.snapshot()
-        p = self._params
-        status = DiagnosticStatus(name="rotary_table: ESP301 table", hardware_id=p["port"])
-        code, text = snap.last_error
-        if not snap.connected:
-            status.level, status.message = DiagnosticStatus.ERROR, f"not connected: {text or 'connecting'}"
-        elif code:
-            status.level, status.message = DiagnosticStatus.WARN, f"last controller error {code}: {text}"
-        elif not snap.homed and p["require_home"]:
-            status.level, status.message = DiagnosticStatus.WARN, "connected, not homed"
-        else:
-            status.level, status.message = DiagnosticStatus.OK, "connected"
-        ident = snap.identity
-        values = {
-            "port": p["port"], "baud": str(p["baud"]),
-            "connected": str(snap.connected), "homed": str(snap.homed),
-            "version": ident.version if ident else "", "stages": str(ident.stages) if ident else "",
-            "outer_wrap": _f(snap.wrap), "outer_wrap_low": _f(snap.wrap_low),
-            "outer_wrap_high": _f(snap.wrap_high), "cable_wrap": _f(self.table.limits.cable_wrap),
-            "last_error_code": str(code), "last_error_text": text,
-            "active_goal": snap.active_goal, "connections": str(snap.connections),
-            "transactions": str(snap.transactions),
-        }
-        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        status = messages.diagnostic_status(self.table.snapshot(), self._params, self.table.limits.cable_wrap)
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
         self.diag_pub.publish(array)

@@ -34,8 +34,17 @@ CLIENT_GONE = -20
 
 # How far from home the outer axis' backstop target stays inside the wrap (deg).
 WRAP_MARGIN = 0.001
-# s after the motion profile's end that a goal polls itself (the controller's trajectory has ended by then).
-EXPECT_MARGIN = 0.01
+# s after the motion profile's end that a goal polls itself: the line's way to the controller (a poll that comes
+# too early is followed by others every FOLLOW_POLL_S, below).
+EXPECT_MARGIN = 0.003
+# s between a home search's polls from the goal itself: how long the search takes, the table cannot know, and
+# the timer's polls (poll_period) would see its end up to a period late, at the start and the end of a run.
+HOME_POLL_S = 0.02
+# A poll at the profile's end that finds the motion not over yet (the line reached the controller late, a real
+# stage settling in position) is followed by the goal's own polls every FOLLOW_POLL_S for FOLLOW_S, not by the
+# timer's next one up to a period later.
+FOLLOW_POLL_S = 0.01
+FOLLOW_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -153,6 +162,7 @@ class Table:
         self._losses = {}           # generation -> (code, text) that ended it
         self._identity = None
         self._next_connect = 0.0
+        self._port_absent = False
         self._reconnects = 0
         self._status = None
         self._status_time = 0.0
@@ -177,6 +187,20 @@ class Table:
     def closing(self):
         return self._closing
 
+    @property
+    def awaiting_port(self):
+        """Not connected, and the port did not exist at the last attempt (a simulator's pty, a USB adapter to
+        be plugged in): a poll connects as soon as it appears."""
+        return self._port_absent and not self._connected and not self._closing
+
+    @property
+    def ever_connected(self):
+        return self._reconnects > 0
+
+    def port_appeared(self):
+        """The port awaited (awaiting_port) now exists: a poll connects."""
+        return self.awaiting_port and os.path.exists(self.config.port)
+
     def _axis_settings(self):
         lim = self.limits
         common = dict(max_speed=lim.max_speed, max_accel=max(lim.accel, lim.decel), speed=lim.travel_speed,
@@ -196,15 +220,18 @@ class Table:
         except Esp301Error as exc:
             if driver is not None:
                 driver.close()
-            # A port that does not exist (yet) is tried again at the next poll: a controller plugged in,
-            # or a simulator's pty created, connects at once; one that exists and fails waits the period.
-            self._next_connect = time.monotonic() + (0.0 if not os.path.exists(c.port) else c.reconnect_period)
+            # A port that does not exist (yet) is tried again at the next poll (awaiting_port: the node looks
+            # for it more often until its first connection): a controller plugged in, or a simulator's pty
+            # created, connects at once; one that exists and fails waits the period.
+            self._port_absent = not os.path.exists(c.port)
+            self._next_connect = 0.0 if self._port_absent else time.monotonic() + c.reconnect_period
             if self._last_error != (exc.code, exc.text):
                 self.log.warning(f"cannot start the controller on {c.port}: {exc}")
             self._last_error = (exc.code, exc.text)
             return False
         with self._cond:
             self._driver, self._identity, self._connected = driver, identity, True
+            self._port_absent = False
             # Polls of the lost connection say nothing about this one: goals wait for a poll of their own.
             self._generation += 1
             self._reconnects += 1
@@ -252,9 +279,11 @@ class Table:
         with self._cond:
             connected, driver, generation = self._connected, self._driver, self._generation
         if not connected:
-            if time.monotonic() >= self._next_connect:
-                self._connect()
-            return
+            if time.monotonic() < self._next_connect or not self._connect():
+                return
+            # Connected: the axes are read at once (goals and clients wait for a state of this connection).
+            with self._cond:
+                driver, generation = self._driver, self._generation
         started = time.monotonic()
         try:
             status = {axis: driver.status(axis) for axis in self.axes}
@@ -515,23 +544,36 @@ class Table:
         return self._wait(run, lambda st: all(s.done for s in st.values()), stopping + self.config.timeout_margin,
                           "the axes to stand", check=check, expect=time.monotonic() + stopping + EXPECT_MARGIN)
 
-    def _wait(self, run, until, timeout, what, check=True, since=None, expect=None):
+    def _wait(self, run, until, timeout, what, check=True, since=None, expect=None, every=None):
         """Waits for a poll started after since that satisfies until(status), giving feedback; GoalEnd otherwise.
 
         since must be taken after the command the wait is about has been sent: a poll started before it
         may read the axes as they were (a move done at its start position). expect: when (monotonic) the
-        motion profile says until() holds; the goal polls once then itself, and the timer's polls go on.
+        motion profile says until() holds; the goal polls once then itself (and every FOLLOW_POLL_S for
+        FOLLOW_S while until() does not hold), and the timer's polls go on. every: the goal polls itself
+        whenever no poll has read the axes for that long (a motion whose end no profile tells).
         """
         since = time.monotonic() if since is None else since
         deadline = time.monotonic() + timeout
+        every_until = math.inf
         while True:
             pause = self.poll_period
+            if every is not None and time.monotonic() > every_until:
+                every = None
+            if every is not None:
+                due = self._status_time + every - time.monotonic()
+                if due <= 0:
+                    self._poll_now()
+                    due = every
+                pause = min(pause, due)
             if expect is not None:
                 pause = min(pause, expect - time.monotonic())
                 if pause <= 0:
                     if self._status_time < expect:   # no poll has read the axes since the expected moment
                         self._poll_now()
                     expect = None                    # (its status is looked at below, without waiting)
+                    if every is None:
+                        every, every_until = FOLLOW_POLL_S, time.monotonic() + FOLLOW_S
             with self._cond:
                 seq, stop0, fault0 = self._status_seq, self._stop_seq, self._fault_seq
                 self._cond.wait_for(lambda: self._status_seq != seq or self._stop_seq != stop0
@@ -615,7 +657,7 @@ class Table:
                        since=since, expect=since + duration + EXPECT_MARGIN)
         run.driver.home(self.axes, self.config.home_mode, guard=self._unstopped(run))
         self._wait(run, lambda st: all(s.done for s in st.values()), self.config.home_timeout,
-                   "the home search", since=time.monotonic())
+                   "the home search", since=time.monotonic(), every=HOME_POLL_S)
         with self._cond:
             self.tracker.set_home(0.0)
             self._homed = True
