@@ -104,15 +104,42 @@ def test_a_node_started_by_hand_is_not_ended_by_the_death_of_another_process(tmp
             wait_for(lambda: not _alive(node), 10, message="the hand-started node to end")
 
 
-def test_the_fork_hooks_are_registered_before_any_thread_of_the_command_starts():
-    # Graph.start forks with a preexec_fn, which runs the fork hooks; a module that registers its hook in
-    # another thread during that fork gets its "after" half run without its "before" half (the suite's soak:
-    # "RuntimeError: cannot release un-acquired lock" from logging in the output of `autocal calibrate` with a
-    # wrong --store, whose check imports its modules in a thread). Importing the graph runner, as the command
-    # does before it starts any thread, must register the standard library's paired hooks.
-    code = ("import sys; import autocal.graph; "
-            "print(' '.join(m for m in ('logging', 'concurrent.futures.thread') if m in sys.modules))")
-    out = subprocess.run([sys.executable, "-c", code], env=ros_environment(), capture_output=True, text=True,
-                         timeout=60)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.split() == ["logging", "concurrent.futures.thread"], out.stdout
+TIE = ("import os, sys, time; from autocal_core.supervision import PARENT_ENV, die_with_parent; "
+       "tied = die_with_parent(); print(tied, PARENT_ENV in os.environ, flush=True); "
+       "sys.stdin.readline()")
+
+
+def test_a_node_whose_launcher_is_already_gone_ends_at_once():
+    # The launcher may die between starting a node and the node's prctl: the node then sees another parent.
+    env = ros_environment()
+    env["AUTOCAL_PARENT_PID"] = "1"   # not this test's process: as if the launcher had gone and init adopted it
+    done = subprocess.run([sys.executable, "-c", TIE], env=env, capture_output=True, text=True, timeout=60)
+    assert done.returncode == -signal.SIGTERM, (done.returncode, done.stdout, done.stderr)
+    assert done.stdout == ""
+
+
+def test_the_tie_ends_the_node_when_its_launcher_is_killed_and_is_not_inherited():
+    # The launcher: a Python process that starts the "node" with its own pid in the environment, as
+    # autocal.graph does, and reports the node's pid; the node reports that the variable is gone from its
+    # environment (a process it starts is not tied to a parent it does not have).
+    launcher_code = ("import os, subprocess, sys; env = dict(os.environ, AUTOCAL_PARENT_PID=str(os.getpid())); "
+                     f"node = subprocess.Popen([sys.executable, '-c', {TIE!r}], env=env, stdin=subprocess.PIPE, "
+                     "stdout=subprocess.PIPE, text=True, start_new_session=True); "
+                     "print(node.pid, node.stdout.readline().strip(), flush=True); sys.stdin.readline()")
+    launcher = subprocess.Popen([sys.executable, "-c", launcher_code], env=ros_environment(), stdin=subprocess.PIPE,
+                                stdout=subprocess.PIPE, text=True, start_new_session=True)
+    node = None
+    try:
+        pid, tied, inherited = launcher.stdout.readline().split()
+        node = int(pid)
+        assert (tied, inherited) == ("True", "False")
+        assert _alive(node)
+        os.kill(launcher.pid, signal.SIGKILL)
+        launcher.wait(10)
+        wait_for(lambda: not _alive(node), 2.0, message="the node to end within 2 s of its launcher's SIGKILL")
+    finally:
+        if launcher.poll() is None:
+            launcher.kill()
+            launcher.wait(10)
+        if node is not None and _alive(node):
+            os.kill(node, signal.SIGKILL)

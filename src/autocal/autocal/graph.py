@@ -1,13 +1,5 @@
 """The whole-graph runner: starts the rig's node executables as `ros2 run` would and ends them."""
 
-# The standard library's modules that register fork hooks (os.register_at_fork) are imported here, in the
-# command's main thread before any other thread runs: Popen with a preexec_fn (Graph.start) runs the hooks, and
-# a module first imported by another thread during a fork adds its "after" hook without its "before" half
-# having run (logging then printed "RuntimeError: cannot release un-acquired lock" into the command's output:
-# seen in the suite's soak, the store's check importing its modules in a thread beside the graph's start).
-import concurrent.futures.thread  # noqa: F401
-import ctypes
-import logging  # noqa: F401
 import os
 import pathlib
 import signal
@@ -15,7 +7,7 @@ import subprocess
 import time
 
 from ament_index_python.packages import PackageNotFoundError, get_package_prefix, get_package_share_directory
-from autocal_core import dds
+from autocal_core import dds, supervision
 
 # Start order: the simulator first (its links must exist before the drivers open them).
 NODES = ("rig_sim", "imu_bridge", "rotary_table", "calib_solver", "calib_sequencer")
@@ -23,26 +15,6 @@ NODES = ("rig_sim", "imu_bridge", "rotary_table", "calib_solver", "calib_sequenc
 
 class GraphError(RuntimeError):
     """A node could not be started or ended while starting."""
-
-
-# Linux prctl(2): the signal a process gets when the thread that started it ends.
-_PR_SET_PDEATHSIG = 1
-# The process's own symbols (libc's among them): find_library would run ldconfig on every start.
-_LIBC = ctypes.CDLL(None, use_errno=True)
-
-
-def _dies_with(parent_pid):
-    """A preexec_fn: the child gets SIGTERM when its parent ends in any way, SIGKILL included.
-
-    SIGTERM, not SIGKILL, so each node shuts down as on Ctrl-C (the table node sends AB first).
-    The signal survives the exec of the node's executable. A parent that died between fork and
-    prctl is caught by the getppid check. Only async-signal-safe calls here (the parent may have threads).
-    """
-    def preexec():
-        _LIBC.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
-        if os.getppid() != parent_pid:
-            os.kill(os.getpid(), signal.SIGTERM)
-    return preexec
 
 
 def dds_profile():
@@ -105,8 +77,9 @@ def _ros_value(value):
 class Graph:
     """Node processes of one rig; each gets the rig's parameter file and its own overrides.
 
-    No node outlives the command: each is started with a parent-death signal (SIGTERM), so a
-    `kill -9` of autocal still ends every node it started (within about a second) and stops the table.
+    No node outlives the command: each ties itself to it with a parent-death signal (SIGTERM;
+    autocal_core.supervision), so a `kill -9` of autocal still ends every node it started (within about a
+    second) and stops the table.
     Start nodes from the thread that lives as long as the graph (the main thread): the kernel sends
     the signal when the starting thread ends.
     """
@@ -130,9 +103,12 @@ class Graph:
             command += ["-p", f"{name}:={_ros_value(value)}"]
         log = open(self.log_dir / f"{package}.log", "wb")
         try:
+            # The node ties itself to this process (autocal_core.supervision) as its executable starts.
+            env = dds.environment_for(package, self.env)
+            env[supervision.PARENT_ENV] = str(os.getpid())
             self.processes[package] = (subprocess.Popen(
-                command, env=dds.environment_for(package, self.env), stdout=log, stderr=subprocess.STDOUT,
-                stdin=subprocess.DEVNULL, start_new_session=True, preexec_fn=_dies_with(os.getpid())), log)
+                command, env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                start_new_session=True), log)
         except OSError as exc:
             log.close()
             raise GraphError(f"cannot start {package}: {exc}") from exc
