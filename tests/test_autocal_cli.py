@@ -7,7 +7,7 @@ import yaml
 
 from autocal_core import calibration as calibration_file
 from calib_solver import observations, synthetic
-from rostest_support import ROOT, executable, ros_environment
+from rostest_support import ROOT, executable, processes_mentioning, ros_environment
 
 PROCEDURES = ROOT / "src" / "calib_sequencer" / "procedures"
 
@@ -85,6 +85,26 @@ def test_calibrate_refuses_an_invalid_layout_before_starting_anything(tmp_path):
         {"sensor": "a", "axis": "x", "kind": "accel", "unit": "g"}]}))
     done = autocal("calibrate", "--sim", "--layout", layout, "--procedure", PROCEDURES / "short.yaml")
     assert_clean_error(done, "invalid layout", str(layout))
+
+
+def test_calibrate_sim_with_a_refused_procedure_leaves_no_node_and_no_scratch(tmp_path):
+    # The simulated rig starts while the procedure is checked (autocal.commands._early_rig): a procedure refused
+    # then ends it again, with its scratch, before the command exits.
+    procedure = yaml.safe_load((PROCEDURES / "short.yaml").read_text())
+    procedure["steps"][3]["speed_ia"] = 500
+    path = tmp_path / "too_fast.yaml"
+    path.write_text(yaml.safe_dump(procedure, sort_keys=False))
+    scratch = tmp_path / "scratch"
+    scratch.mkdir()
+    env = ros_environment()
+    env["TMPDIR"] = str(scratch)
+    done = subprocess.run([str(executable("autocal")), "calibrate", "--sim", "--procedure", str(path), "--out",
+                           str(tmp_path / "runs")], env=env, capture_output=True, text=True, timeout=120,
+                          stdin=subprocess.DEVNULL)
+    assert_clean_error(done, "invalid procedure", str(path), "500")
+    assert processes_mentioning(str(scratch)) == [], "a node of the refused run outlived the command"
+    assert not [d.name for d in scratch.iterdir() if d.name.startswith("autocal-") and "-dds-" not in d.name]
+    assert not (tmp_path / "runs").exists()
 
 
 def test_validate_uses_the_table_limits_of_the_rig_file(tmp_path):

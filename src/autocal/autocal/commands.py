@@ -170,8 +170,13 @@ class _Rig:
             raise UserError(f"node {name} ended (exit {code}); its log {self.graph.log_dir / (name + '.log')}:\n{tail}")
 
     def start(self, nodes=("imu_bridge", "rotary_table", "calib_solver", "calib_sequencer"), wait_ports=True):
-        """Starts the nodes (and the simulator); wait_ports=False returns at once, wait_ports() then waits."""
+        """Starts the nodes (and the simulator); wait_ports=False returns at once, wait_ports() then waits.
+        A graph started already (_early_rig) is not started again."""
         if self.attached:
+            return
+        if self.graph.processes:
+            if wait_ports:
+                self.wait_ports()
             return
         overrides = {
             "imu_bridge": {"port": self.imu_port, "layout_file": str(self.layout)},
@@ -254,20 +259,27 @@ def calibrate(args):
     params_file, params = _params(args)
     procedure = pathlib.Path(args.procedure) if args.procedure else rig.share_file(
         "calib_sequencer", "procedures", "six_position.yaml")
-    plan = _plan(procedure, params, params_file)
     layout = _layout_path(args, params)
     ages = _check_error_model(params, layout) if args.sim else False
     out = pathlib.Path(args.out or params.get("calib_sequencer", {}).get("output_root") or "runs").resolve()
     unit = args.unit or ("sim" if args.sim else "unit")
-    from autocal import store_commands
-    # The store opens as the graph starts, so a wrong --store fails in a second, not after the run; a simulated
-    # unit that ages by its calibrations there (error model run_drift) waits for it before the simulator starts.
-    store = _StoreCheck(args, unit)
-    if ages:
-        args.run_index = store.runs()
-    from autocal import verify
-    certificate = verify.RunCertificate(args, layout)
-    prediction = _Prediction(plan, layout, params, params_file)
+    rig_ = _early_rig(args, params_file, params, layout, ages)
+    try:
+        from autocal import store_commands
+        # The store opens as the graph starts, so a wrong --store fails in a second, not after the run; a simulated
+        # unit that ages by its calibrations there (error model run_drift) waits for it before the simulator starts.
+        store = _StoreCheck(args, unit)
+        plan = _plan(procedure, params, params_file)
+        if ages:
+            args.run_index = store.runs()
+        from autocal import verify
+        certificate = verify.RunCertificate(args, layout)
+        prediction = _Prediction(plan, layout, params, params_file)
+    except BaseException:
+        if rig_ is not None:   # nothing ran on it: it goes with its scratch
+            rig_.stop()
+            shutil.rmtree(rig_.work, ignore_errors=True)
+        raise
     stored = []
 
     def report(result, rig_):
@@ -280,10 +292,29 @@ def calibrate(args):
         return code
     try:
         result, code = run_procedure(args, procedure, plan, params_file, params, layout, out, unit, report,
-                                     running=prediction.start, solved=certificate.staged, ready=store.runs)
+                                     running=prediction.start, solved=certificate.staged, ready=store.runs,
+                                     rig_=rig_)
         return _finish_run(args, result, layout, code, stored[0] if stored else None, certificate.started)
     finally:
         certificate.finish()   # an error on the way too: the certificate ends (or goes) before the command
+
+
+def _early_rig(args, params_file, params, layout, ages):
+    """The simulated rig, started before the procedure is checked: the nodes' start-up (about a second of CPU
+    shared by two cores) then overlaps the check (0.1-0.2 s of the command's own, one core) instead of following
+    it; a procedure refused stops it again. None for a real rig (its controller is not touched before the
+    procedure is known good), an attached graph, and a simulated unit that ages by its calibrations (the
+    simulator waits for the store's count)."""
+    if not args.sim or ages or getattr(args, "attach", False):
+        return None
+    rig_ = _Rig(args, params_file, params, layout, pathlib.Path(tempfile.mkdtemp(prefix="autocal-")))
+    try:
+        rig_.start(wait_ports=False)
+    except BaseException:
+        rig_.stop()
+        shutil.rmtree(rig_.work, ignore_errors=True)
+        raise
+    return rig_
 
 
 class _StoreCheck:
@@ -311,16 +342,18 @@ class _StoreCheck:
 
 
 def run_procedure(args, procedure, plan, params_file, params, layout, out, unit, report, running=None,
-                  solved=None, ready=None):
+                  solved=None, ready=None, rig_=None):
     """Runs a procedure on the rig (simulated or real) through the node graph; returns (result, report's code).
 
     ready(): called once the rig answers, before the goal goes (it may raise UserError: the graph then ends);
     running(): called once the goal runs (work for the report may start then, off the start-up's path);
     solved(run_directory, staged_calibration): called (from the client's thread) with each feedback that names
     the solve's staged calibration, while the closing steps run.
+    rig_: a _Rig started already (_early_rig); it is this function's to stop from then on.
     """
-    work = pathlib.Path(tempfile.mkdtemp(prefix="autocal-"))
-    rig_ = _Rig(args, params_file, params, layout, work)
+    if rig_ is None:
+        rig_ = _Rig(args, params_file, params, layout, pathlib.Path(tempfile.mkdtemp(prefix="autocal-")))
+    work = rig_.work
     print(f"autocal: {plan.procedure.name}: {len(plan.steps)} steps, planned {plan.total_time:.0f} s on the "
           f"{_rig_text(rig_)} "
           f"(ROS_DOMAIN_ID {rig_.env['ROS_DOMAIN_ID']}, node logs in {rig_.graph.log_dir})", flush=True)
