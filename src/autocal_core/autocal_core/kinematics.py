@@ -49,3 +49,30 @@ def angular_rate(theta_ia, theta_oa, rate_ia, rate_oa, mount=None, latitude_deg=
     if latitude_deg is not None:
         table_rate = table_rate + earth_rate_table(latitude_deg, heading_deg)
     return sensor_to_table(theta_ia, theta_oa, mount).T @ table_rate
+
+
+def sensor_to_table_many(theta_ia, theta_oa, mount=None):
+    """R_TS at each of many angle pairs (arrays of one shape): shape (..., 3, 3); sensor_to_table at each."""
+    ia, oa = np.radians(np.asarray(theta_ia, dtype=float)), np.radians(np.asarray(theta_oa, dtype=float))
+    ci, si, co, so = np.cos(ia), np.sin(ia), np.cos(oa), np.sin(oa)
+    rotation = np.empty(np.broadcast(ia, oa).shape + (3, 3))
+    # Rx(theta_OA) Rz(theta_IA), written out.
+    rotation[..., 0, 0], rotation[..., 0, 1], rotation[..., 0, 2] = ci, -si, 0.0
+    rotation[..., 1, 0], rotation[..., 1, 1], rotation[..., 1, 2] = co * si, co * ci, -so
+    rotation[..., 2, 0], rotation[..., 2, 1], rotation[..., 2, 2] = so * si, so * ci, co
+    return rotation if mount is None else rotation @ np.asarray(mount, dtype=float)
+
+
+def specific_forces(theta_ia, theta_oa, mount=None):
+    """specific_force at each of many angle pairs: shape (..., 3)."""
+    return sensor_to_table_many(theta_ia, theta_oa, mount)[..., 2, :]
+
+
+def angular_rates(theta_ia, theta_oa, rate_ia, rate_oa, mount=None, latitude_deg=None, heading_deg=0.0):
+    """angular_rate at each of many angle pairs (constant rates): shape (..., 3)."""
+    oa = np.radians(np.asarray(theta_oa, dtype=float))
+    table_rate = np.stack(np.broadcast_arrays(np.full_like(oa, rate_oa), -np.sin(oa) * rate_ia,
+                                              np.cos(oa) * rate_ia), axis=-1)
+    if latitude_deg is not None:
+        table_rate = table_rate + earth_rate_table(latitude_deg, heading_deg)
+    return np.einsum("...ji,...j->...i", sensor_to_table_many(theta_ia, theta_oa, mount), table_rate)

@@ -75,16 +75,15 @@ def rotation_reference(pos_ia, pos_oa, speed_ia, speed_oa, duration, latitude=No
     changes with the angles, so the window's mean is the honest reference.
     """
     t = np.linspace(0.0, duration, samples) if duration > 0 else np.zeros(1)
-    rates = [kinematics.angular_rate(pos_ia + speed_ia * ti, pos_oa + speed_oa * ti, speed_ia, speed_oa, mount,
-                                     latitude, heading if heading is not None else 0.0) for ti in t]
+    rates = kinematics.angular_rates(pos_ia + speed_ia * t, pos_oa + speed_oa * t, speed_ia, speed_oa, mount,
+                                     latitude, heading if heading is not None else 0.0)
     return np.mean(rates, axis=0)
 
 
 def mean_specific_force(pos_ia, pos_oa, speed_ia, speed_oa, duration, mount=None, samples=201):
     """The mean over a window of the specific force (g, sensor axes) while the axes turn (g-sensitivity input)."""
     t = np.linspace(0.0, duration, samples) if duration > 0 else np.zeros(1)
-    return np.mean([kinematics.specific_force(pos_ia + speed_ia * ti, pos_oa + speed_oa * ti, mount) for ti in t],
-                   axis=0)
+    return np.mean(kinematics.specific_forces(pos_ia + speed_ia * t, pos_oa + speed_oa * t, mount), axis=0)
 
 
 def earth_rate_at_rest(pos_ia, pos_oa, latitude, heading=0.0, mount=None):
