@@ -57,6 +57,9 @@ def watch_exits(graph_module):
 
 def main():
     mark("python up")
+    from autocal import forkserver
+    forkserver.start_early(["autocal", *sys.argv[1:]])   # as the autocal executable does
+    mark("fork server started")
     from autocal import cli, client, commands, graph, store_commands, verify
     mark("autocal imported")
     for owner, name in ((commands, "_plan"), (commands, "_check_error_model"), (store_commands, "runs_before"),

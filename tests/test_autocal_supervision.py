@@ -1,5 +1,6 @@
 """No node outlives the autocal command: SIGKILL of `autocal calibrate` mid-rotation ends every node it
-started within 2 s, and the table node stops the table (AB) on its way out.
+started (and the fork server they were started from) within 2 s, and the table node stops the table (AB) on its
+way out.
 
 The rig here is the test's own (both emulators in this process, as the hardware would be), so the
 emulator's wire is read after every node has gone and nothing but the test can hide the AB.
@@ -33,6 +34,11 @@ def _children(pid):
     return found
 
 
+def _cmdline(pid):
+    with open(f"/proc/{pid}/cmdline", "rb") as handle:
+        return handle.read().replace(b"\0", b" ").decode(errors="replace")
+
+
 def _alive(pid):
     try:
         with open(f"/proc/{pid}/stat") as handle:
@@ -63,13 +69,19 @@ def test_sigkill_of_calibrate_mid_rotation_ends_every_node_and_stops_the_table(t
             stdin=subprocess.DEVNULL, start_new_session=True)
         wait_for(lambda: _rotating(rig.table) or proc.poll() is not None, 120, message="a ROTATE step on the table")
         assert proc.poll() is None, f"autocal calibrate ended with {proc.returncode} before the first rotation"
-        nodes = _children(proc.pid)
-        assert len(nodes) == 4, f"expected the four nodes of a real rig as children, found {nodes}"
+        # The command's one child is its fork server (autocal/forkserver.py); the nodes are the server's.
+        servers = _children(proc.pid)
+        assert len(servers) == 1, f"expected the fork server as the command's only child, found {servers}"
+        nodes = _children(servers[0])
+        assert len(nodes) == 4, f"expected the four nodes of a real rig as the server's children, found {nodes}"
+        names = sorted(_cmdline(pid).split()[0].rsplit("/", 1)[-1] for pid in nodes)
+        assert names == ["calib_sequencer", "calib_solver", "imu_bridge", "rotary_table"], names
+        nodes += servers
         killed_at = time.monotonic()
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(10)
         wait_for(lambda: not any(_alive(pid) for pid in nodes), 2.0,
-                 message=f"every node ({nodes}) to exit within 2 s of the SIGKILL")
+                 message=f"every node and the fork server ({nodes}) to exit within 2 s of the SIGKILL")
         gone_after = time.monotonic() - killed_at
         aborts = [t for t, command in rig.table.commands if command == "AB" and t >= killed_at]
         after = [command for t, command in rig.table.commands if t >= killed_at]

@@ -263,12 +263,12 @@ def calibrate(args):
     ages = _check_error_model(params, layout) if args.sim else False
     out = pathlib.Path(args.out or params.get("calib_sequencer", {}).get("output_root") or "runs").resolve()
     unit = args.unit or ("sim" if args.sim else "unit")
+    # The store opens as the graph starts, so a wrong --store fails in a second, not after the run; a simulated
+    # unit that ages by its calibrations there (error model run_drift) waits for it before the simulator starts.
+    store = _StoreCheck(args, unit)
     rig_ = _early_rig(args, params_file, params, layout, ages)
     try:
         from autocal import store_commands
-        # The store opens as the graph starts, so a wrong --store fails in a second, not after the run; a simulated
-        # unit that ages by its calibrations there (error model run_drift) waits for it before the simulator starts.
-        store = _StoreCheck(args, unit)
         plan = _plan(procedure, params, params_file)
         if ages:
             args.run_index = store.runs()

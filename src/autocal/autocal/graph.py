@@ -7,6 +7,7 @@ import subprocess
 import time
 
 from ament_index_python.packages import PackageNotFoundError, get_package_prefix, get_package_share_directory
+from autocal import forkserver
 from autocal_core import dds, supervision
 
 # Start order: the simulator first (its links must exist before the drivers open them).
@@ -77,11 +78,14 @@ def _ros_value(value):
 class Graph:
     """Node processes of one rig; each gets the rig's parameter file and its own overrides.
 
-    No node outlives the command: each ties itself to it with a parent-death signal (SIGTERM;
-    autocal_core.supervision), so a `kill -9` of autocal still ends every node it started (within about a
-    second) and stops the table.
-    Start nodes from the thread that lives as long as the graph (the main thread): the kernel sends
-    the signal when the starting thread ends.
+    The nodes are forked from a fork server (autocal.forkserver, docs/contracts.md) that has their modules
+    imported: the one the autocal executable started as the command began, else one started here with the
+    graph's first node. A package the server does not know is started from its executable.
+    No node outlives the command: a parent-death signal (SIGTERM) ties the server to the command and each node
+    to the server (autocal_core.supervision), so a `kill -9` of autocal still ends every node it started
+    (within about a second) and stops the table.
+    Create the graph and start nodes from the thread that lives as long as the graph (the main thread): the
+    kernel sends the signal when the starting thread ends.
     """
 
     def __init__(self, params_file, log_dir, env, namespace="/"):
@@ -94,6 +98,7 @@ class Graph:
             self.params_file = namespaced_params_file(self.params_file, namespace, self.log_dir.parent)
         self.processes = {}
         self._interrupted = set()
+        self.server = forkserver.take()
 
     def start(self, package, overrides=None):
         command = [str(node_executable(package)), "--ros-args", "--params-file", str(self.params_file)]
@@ -101,11 +106,22 @@ class Graph:
             command += ["-r", f"__ns:={self.namespace}"]
         for name, value in (overrides or {}).items():
             command += ["-p", f"{name}:={_ros_value(value)}"]
-        log = open(self.log_dir / f"{package}.log", "wb")
+        log_path = self.log_dir / f"{package}.log"
+        env = dds.environment_for(package, self.env)
+        if package in forkserver.TARGETS:
+            try:
+                if self.server is None:   # the first node's module first, the rest of a calibration's after
+                    first = forkserver.TARGETS[package]
+                    self.server = forkserver.ForkServer(
+                        preload=(first, *(t for t in forkserver.PRELOAD if t != first)), env=self.env)
+                self.processes[package] = (self.server.spawn(package, command, env, log_path), None)
+            except (OSError, forkserver.ForkServerError) as exc:
+                raise GraphError(f"cannot start {package}: {exc}") from exc
+            return self.processes[package][0]
+        log = open(log_path, "wb")
         try:
             # The node ties itself to this process (autocal_core.supervision) as its executable starts.
-            env = dds.environment_for(package, self.env)
-            env[supervision.PARENT_ENV] = str(os.getpid())
+            env = dict(env, **{supervision.PARENT_ENV: str(os.getpid())})
             self.processes[package] = (subprocess.Popen(
                 command, env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                 start_new_session=True), log)
@@ -145,6 +161,10 @@ class Graph:
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait(5)
-            log.close()
+            if log is not None:
+                log.close()
         self.processes.clear()
         self._interrupted.clear()
+        if self.server is not None:
+            self.server.close()
+            self.server = None
