@@ -70,7 +70,8 @@ class Sequencer(Node):
         self.io.create_timer(0.5, self.recording.discover)
         # The rig's nodes' parameter clients, made as the nodes appear: matched by the time a run reads them.
         self._parameter_clients = parameters.ParameterClients(self, skip=(self.io.get_name(),),
-                                                              callback_group=self.callbacks)
+                                                              callback_group=self.callbacks,
+                                                              closing=lambda: self._closing)
         self.create_timer(0.2, self._parameter_clients.refresh, callback_group=self.callbacks)
         self.io.create_timer(0.1, self.recording.flush)
         self.create_timer(1.0, self._publish_diagnostics, callback_group=self.callbacks)

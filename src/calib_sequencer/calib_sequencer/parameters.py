@@ -4,8 +4,10 @@ import concurrent.futures
 import threading
 import time
 
+from rcl_interfaces.msg import ParameterEvent
 from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.parameter import parameter_value_to_python
+from rclpy.qos import qos_profile_parameter_events
 from rotary_table.limits import PARAMETER_OF, Limits
 
 from autocal_core.params import Param
@@ -60,6 +62,16 @@ def timing_value(node, name):
     return node.get_parameter(f"{name}_s").value
 
 
+# s a read-ahead of a node's parameters may take (its answers may be lost at first: autocal_core.services).
+READ_AHEAD_TIMEOUT_S = 10.0
+
+
+def _python(value):
+    """A ParameterValue as the run's record keeps it (sequences as lists)."""
+    value = parameter_value_to_python(value)
+    return value if isinstance(value, (bool, int, float, str, type(None))) else list(value)
+
+
 def _query(lister, getter, timeout, closing):
     """One node's parameters (name -> value); {} when it does not answer."""
     listing = call(lister, ListParameters.Request(), timeout, closing)
@@ -69,11 +81,7 @@ def _query(lister, getter, timeout, closing):
     values = call(getter, GetParameters.Request(names=names), timeout, closing)
     if values is None:
         return {}
-    found = {}
-    for n, v in zip(names, values.values):
-        value = parameter_value_to_python(v)
-        found[n] = value if isinstance(value, (bool, int, float, str, type(None))) else list(value)
-    return found
+    return {n: _python(v) for n, v in zip(names, values.values)}
 
 
 def _parameter_nodes(node, skip, known=()):
@@ -91,19 +99,27 @@ def _parameter_nodes(node, skip, known=()):
 
 
 class ParameterClients:
-    """The clients of the rig's nodes' parameter services, made as each node is first seen and kept.
+    """The clients of the rig's nodes' parameter services, made as each node is first seen, and each node's
+    parameters read then, ahead of any run, and kept current from /parameter_events.
 
     A client made at the moment of its call loses the first answers while the server matches it
-    (autocal_core.services: asked again after 0.2 s, twice per node, list then get): made ahead (refresh(),
-    from a timer while the sequencer is idle), a run's start reads every node's parameters at once.
-    skip: node names not to ask (the asking process' own).
+    (autocal_core.services: asked again after 0.2 s, twice per node, list then get), and even answered at once
+    the reads were a tenth of a second of every run's start. A node whose parameters changed while they were
+    being read (an event in between: which came first is not known) is read again at the run's start; so is a
+    node seen again after it left the graph (a restart), and one that has not answered yet.
+    skip: node names not to ask (the asking process' own). refresh() runs from a timer while the sequencer
+    is idle; closing() tells the reads ahead to give up (the node shuts down).
     """
 
-    def __init__(self, node, skip=(), callback_group=None):
-        self.node, self.callback_group = node, callback_group
+    def __init__(self, node, skip=(), callback_group=None, closing=lambda: False):
+        self.node, self.callback_group, self.closing = node, callback_group, closing
         self.skip = set(skip) | {node.get_name()}
         self._made = {}
+        self._values = {}       # target -> its parameters, read ahead and kept current
+        self._asking = {}       # target -> True while its read ahead is out, False once an event came meanwhile
         self._lock = threading.Lock()
+        node.create_subscription(ParameterEvent, "/parameter_events", self._on_event, qos_profile_parameter_events,
+                                 callback_group=callback_group)
 
     def targets(self):
         with self._lock:
@@ -112,9 +128,47 @@ class ParameterClients:
 
     def refresh(self):
         """Makes the clients of the nodes seen for the first time (the graph is asked for new nodes' services
-        only)."""
-        for target in self.targets():
-            self.of(target)
+        only) and reads their parameters in a thread; forgets what it read of a node no longer in the graph."""
+        targets = self.targets()
+        with self._lock:
+            for gone in set(self._values) - set(targets):
+                del self._values[gone]
+            new = [t for t in targets if t not in self._values and t not in self._asking]
+            for target in new:
+                self._asking[target] = True
+        for target in new:
+            threading.Thread(target=self._read_ahead, args=(target,), name="parameters-ahead", daemon=True).start()
+
+    def _read_ahead(self, target):
+        values = {}
+        try:
+            values = _query(*self.of(target), READ_AHEAD_TIMEOUT_S, self.closing)
+        finally:
+            with self._lock:
+                if values and self._asking.get(target):
+                    self._values[target] = values
+                self._asking.pop(target, None)
+
+    def _on_event(self, event):
+        namespace, _, name = event.node.rpartition("/")
+        target = (name, namespace or "/")
+        with self._lock:
+            if target in self._asking:
+                self._asking[target] = False
+                return
+            values = self._values.get(target)
+            if values is None:
+                return
+            for parameter in (*event.new_parameters, *event.changed_parameters):
+                values[parameter.name] = _python(parameter.value)
+            for parameter in event.deleted_parameters:
+                values.pop(parameter.name, None)
+
+    def known(self, target):
+        """A copy of a node's parameters as read ahead and kept current; None when they must be read now."""
+        with self._lock:
+            values = self._values.get(target)
+            return None if values is None else dict(values)
 
     def of(self, target):
         """(list_parameters, get_parameters) clients of a (name, namespace) node."""
@@ -134,8 +188,8 @@ class ParameterClients:
 def graph_parameters(clients, closing=lambda: False, timeout=1.0, expect=()):
     """node path -> parameters of every node of the rig that offers parameter services, the asking node's too.
 
-    The nodes are asked all at once (ParameterClients: their clients made ahead): one after the other,
-    discovering each node's parameter services added a second or two to every run's start.
+    What ParameterClients read ahead is taken as it is; the other nodes are asked all at once: one after the
+    other, discovering each node's parameter services added a second or two to every run's start.
     expect: node names the run needs (the table's limits): their parameter services are waited for up to
     `timeout`, since discovery of a node and of its services arrive apart, and late on a loaded machine.
     """
@@ -145,9 +199,12 @@ def graph_parameters(clients, closing=lambda: False, timeout=1.0, expect=()):
     while (not set(expect) <= {name for name, _ in targets} and time.monotonic() < deadline and not closing()):
         time.sleep(0.05)  # polls the graph: rclpy offers no wait for a node's services
         targets = clients.targets()
-    made = {target: clients.of(target) for target in targets}
-    with concurrent.futures.ThreadPoolExecutor(max_workers=max(1, len(targets))) as pool:
-        answers = dict(zip(targets, pool.map(lambda t: _query(*made[t], timeout, closing), targets)))
+    answers = {target: clients.known(target) for target in targets}
+    unknown = [target for target, values in answers.items() if values is None]
+    made = {target: clients.of(target) for target in unknown}
+    if unknown:
+        with concurrent.futures.ThreadPoolExecutor(max_workers=len(unknown)) as pool:
+            answers.update(zip(unknown, pool.map(lambda t: _query(*made[t], timeout, closing), unknown)))
     found = {}
     for (name, namespace), values in answers.items():
         if values:

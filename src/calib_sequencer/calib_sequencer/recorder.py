@@ -1,6 +1,7 @@
 """Records a run to MCAP in the rosbag2 layout without ROS, so that a killed run stays readable and recoverable."""
 
 import datetime
+import functools
 import json
 import os
 import pathlib
@@ -26,6 +27,15 @@ class RecorderError(RuntimeError):
 
 def _prefixes():
     return [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+
+
+# libyaml's emitter where PyYAML has it (the same text as the pure-Python one, a quarter of its time: a run's
+# opening dumps every topic's QoS and every node's parameters on the way to its first step).
+_DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
+
+
+def safe_dump(data, **options):
+    return yaml.dump(data, Dumper=_DUMPER, **options)
 
 
 def find_msg_file(type_name, prefixes=None):
@@ -97,6 +107,17 @@ def message_definition(type_name, prefixes=None):
     return "\n".join(parts) + "\n"
 
 
+# An installed type's definition and hash, per install (AMENT_PREFIX_PATH): read once a process.
+@functools.lru_cache(maxsize=256)
+def _installed_definition(type_name, ament_prefix_path):
+    return message_definition(type_name)
+
+
+@functools.lru_cache(maxsize=256)
+def _installed_hash(type_name, ament_prefix_path):
+    return type_hash(type_name)
+
+
 def type_hash(type_name, prefixes=None):
     """The type's RIHS01 hash from its installed .json type description ('' when there is none)."""
     try:
@@ -153,12 +174,13 @@ class Recorder:
         with self._lock:
             if topic in self._topics:
                 return
+            install = os.environ.get("AMENT_PREFIX_PATH", "")
             if type_name not in self._schemas:
-                text = definition if definition is not None else message_definition(type_name)
+                text = definition if definition is not None else _installed_definition(type_name, install)
                 self._schemas[type_name] = self._writer.register_schema(type_name, "ros2msg", text.encode())
             qos = offered_qos if offered_qos is not None else [qos_profile()]
-            qos_text = yaml.safe_dump(qos, sort_keys=False)
-            digest = type_hash(type_name)
+            qos_text = safe_dump(qos, sort_keys=False)
+            digest = _installed_hash(type_name, install)
             channel = self._writer.register_channel(topic, "cdr", self._schemas[type_name],
                                                     {"offered_qos_profiles": qos_text, "topic_type_hash": digest})
             self._topics[topic] = {"id": channel, "type": type_name, "qos": qos_text, "count": 0, "hash": digest}
@@ -249,7 +271,7 @@ class RunDirectory:
             recorder.add_topic(topic, type_name, offered_qos=qos)
         recorder.add_metadata("procedure", {"name": procedure.name, "sha256": procedure.sha256,
                                             "text": procedure.text, "source": procedure.source})
-        recorder.add_metadata("parameters", {node: yaml.safe_dump(values, sort_keys=True)
+        recorder.add_metadata("parameters", {node: safe_dump(values, sort_keys=True)
                                              for node, values in parameters.items()})
         recorder.add_metadata("layout", {"path": layout.path, "text": layout.text})
         recorder.add_metadata("plan", {"total_time_s": f"{plan.total_time:.3f}",
@@ -296,7 +318,7 @@ def write_metadata_yaml(bag_dir, topics, start_ns, end_ns):
     }
     path = pathlib.Path(bag_dir) / "metadata.yaml"
     tmp = path.with_suffix(".yaml.tmp")
-    tmp.write_text(yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False))
+    tmp.write_text(safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False))
     os.replace(tmp, path)
 
 
