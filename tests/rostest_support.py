@@ -261,6 +261,50 @@ class HeldFirst:
         self.node.destroy_node()
 
 
+def children(pid):
+    """Live (not zombie) process ids whose parent is pid (from /proc)."""
+    found = []
+    for entry in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            with open(f"/proc/{entry}/stat") as handle:
+                fields = handle.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid and fields[0] != "Z":
+            found.append(int(entry))
+    return found
+
+
+def alive(pid):
+    """True while a process exists and has not ended (a zombie has)."""
+    try:
+        with open(f"/proc/{pid}/stat") as handle:
+            return handle.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def command_line(pid):
+    """A process' command line as ps shows it ("" once it has gone)."""
+    try:
+        return pathlib.Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace").strip()
+    except OSError:
+        return ""
+
+
+def graph_processes(pid):
+    """(nodes, fork servers) the autocal command `pid` runs: its fork servers (autocal/forkserver.py) and their
+    children, and any other child of the command, as pids; nodes by their executable's name."""
+    nodes, servers = {}, []
+    for child in children(pid):
+        if "autocal.forkserver" in command_line(child):
+            servers.append(child)
+            nodes.update({node: command_line(node).split(" ")[0].rsplit("/", 1)[-1] for node in children(child)})
+        else:
+            nodes[child] = command_line(child).split(" ")[0].rsplit("/", 1)[-1]
+    return nodes, servers
+
+
 def processes_mentioning(text):
     """Pids of live processes whose command line contains text (the run's scratch directory)."""
     found = []

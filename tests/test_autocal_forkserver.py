@@ -9,20 +9,7 @@ import subprocess
 import pytest
 
 from autocal import forkserver
-from rostest_support import executable, ros_environment, wait_for
-
-
-def _alive(pid):
-    try:
-        with open(f"/proc/{pid}/stat") as handle:
-            return handle.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except OSError:
-        return False
-
-
-def _cmdline(pid):
-    with open(f"/proc/{pid}/cmdline", "rb") as handle:
-        return handle.read().replace(b"\0", b" ").decode(errors="replace")
+from rostest_support import alive, command_line, executable, ros_environment, wait_for
 
 
 def _parent(pid):
@@ -35,7 +22,7 @@ def server():
     made = forkserver.ForkServer(env=ros_environment())
     yield made
     for node in list(made._nodes.values()):
-        if node.returncode is None and node._pid is not None and _alive(node._pid):
+        if node.returncode is None and node._pid is not None and alive(node._pid):
             os.kill(node._pid, signal.SIGKILL)
     made.close()
 
@@ -56,13 +43,13 @@ def test_a_forked_node_has_its_executables_command_line_log_and_ending(server, t
     node, argv, log = _table_node(server, tmp_path)
     assert _parent(node.pid) == server.process.pid
     # ps shows the node as its executable would: tests and operators find a run's nodes by their command lines.
-    assert _cmdline(node.pid).split() == argv
+    assert command_line(node.pid).split() == argv
     # Its own session, as the graph's Popen with start_new_session gave it: a terminal's Ctrl-C reaches the
     # command only, which ends its nodes in order.
     assert os.getsid(node.pid) == node.pid
     node.send_signal(signal.SIGINT)
     assert node.wait(20) == 0, log.read_text()
-    assert not _alive(node.pid)
+    assert not alive(node.pid)
     # A signal to a node that has ended and been reaped goes nowhere (its pid may be another process's now).
     node.send_signal(signal.SIGKILL)
 
@@ -84,7 +71,7 @@ def test_nodes_end_with_the_server_when_it_is_killed(server, tmp_path):
     server.process.kill()
     server.process.wait(10)
     # The parent-death tie: SIGTERM, and the node shuts down as on Ctrl-C.
-    wait_for(lambda: not _alive(pid), 5.0, message="the node to end within 5 s of its server's SIGKILL")
+    wait_for(lambda: not alive(pid), 5.0, message="the node to end within 5 s of its server's SIGKILL")
     assert node.wait(5) == -signal.SIGTERM    # what the command's side knows: the server went, and the tie
     with pytest.raises(forkserver.ForkServerError):
         server.spawn("calib_solver", [str(executable("calib_solver"))], ros_environment(), tmp_path / "late.log")
@@ -96,7 +83,7 @@ def test_a_command_that_leaves_without_stopping_its_nodes_leaves_none(server, tm
     pid = node.pid
     server.close()
     assert server.process.returncode == 0
-    wait_for(lambda: not _alive(pid), 5.0, message="the node to end within 5 s of its server's end")
+    wait_for(lambda: not alive(pid), 5.0, message="the node to end within 5 s of its server's end")
 
 
 def test_the_autocal_executable_starts_its_server_early_for_calibrate_only(tmp_path):

@@ -13,38 +13,9 @@ import sys
 import time
 
 from rig_sim.rig import RigOptions, SimulatedRig
-from rostest_support import ROOT, executable, ros_environment, wait_for
+from rostest_support import ROOT, alive, executable, graph_processes, ros_environment, wait_for
 
 SHORT = ROOT / "src" / "calib_sequencer" / "procedures" / "short.yaml"
-
-
-def _children(pid):
-    """Process ids whose parent is pid (from /proc)."""
-    found = []
-    for entry in os.listdir("/proc"):
-        if not entry.isdigit():
-            continue
-        try:
-            with open(f"/proc/{entry}/stat") as handle:
-                fields = handle.read().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[1]) == pid:
-            found.append(int(entry))
-    return found
-
-
-def _cmdline(pid):
-    with open(f"/proc/{pid}/cmdline", "rb") as handle:
-        return handle.read().replace(b"\0", b" ").decode(errors="replace")
-
-
-def _alive(pid):
-    try:
-        with open(f"/proc/{pid}/stat") as handle:
-            return handle.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except OSError:
-        return False
 
 
 def _rotating(emu):
@@ -70,17 +41,14 @@ def test_sigkill_of_calibrate_mid_rotation_ends_every_node_and_stops_the_table(t
         wait_for(lambda: _rotating(rig.table) or proc.poll() is not None, 120, message="a ROTATE step on the table")
         assert proc.poll() is None, f"autocal calibrate ended with {proc.returncode} before the first rotation"
         # The command's one child is its fork server (autocal/forkserver.py); the nodes are the server's.
-        servers = _children(proc.pid)
-        assert len(servers) == 1, f"expected the fork server as the command's only child, found {servers}"
-        nodes = _children(servers[0])
-        assert len(nodes) == 4, f"expected the four nodes of a real rig as the server's children, found {nodes}"
-        names = sorted(_cmdline(pid).split()[0].rsplit("/", 1)[-1] for pid in nodes)
-        assert names == ["calib_sequencer", "calib_solver", "imu_bridge", "rotary_table"], names
-        nodes += servers
+        found, servers = graph_processes(proc.pid)
+        assert len(servers) == 1, f"expected the command's fork server, found {servers}"
+        assert sorted(found.values()) == ["calib_sequencer", "calib_solver", "imu_bridge", "rotary_table"], found
+        nodes = [*found, *servers]
         killed_at = time.monotonic()
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(10)
-        wait_for(lambda: not any(_alive(pid) for pid in nodes), 2.0,
+        wait_for(lambda: not any(alive(pid) for pid in nodes), 2.0,
                  message=f"every node and the fork server ({nodes}) to exit within 2 s of the SIGKILL")
         gone_after = time.monotonic() - killed_at
         aborts = [t for t, command in rig.table.commands if command == "AB" and t >= killed_at]
@@ -93,7 +61,7 @@ def test_sigkill_of_calibrate_mid_rotation_ends_every_node_and_stops_the_table(t
             proc.kill()
             proc.wait(10)
         for pid in nodes:
-            if _alive(pid):
+            if alive(pid):
                 os.kill(pid, signal.SIGKILL)
         rig.stop()
 
@@ -106,14 +74,14 @@ def test_a_node_started_by_hand_is_not_ended_by_the_death_of_another_process(tmp
     node = int(shell.stdout.readline())
     try:
         shell.wait(10)
-        assert _alive(node)
+        assert alive(node)
         deadline = time.monotonic() + 2.0
-        wait_for(lambda: time.monotonic() > deadline or not _alive(node), 5, message="2 s to pass")
-        assert _alive(node), "a node started by hand ended with the shell that started it"
+        wait_for(lambda: time.monotonic() > deadline or not alive(node), 5, message="2 s to pass")
+        assert alive(node), "a node started by hand ended with the shell that started it"
     finally:
-        if _alive(node):
+        if alive(node):
             os.kill(node, signal.SIGTERM)
-            wait_for(lambda: not _alive(node), 10, message="the hand-started node to end")
+            wait_for(lambda: not alive(node), 10, message="the hand-started node to end")
 
 
 TIE = ("import os, sys, time; from autocal_core.supervision import PARENT_ENV, die_with_parent; "
@@ -145,13 +113,13 @@ def test_the_tie_ends_the_node_when_its_launcher_is_killed_and_is_not_inherited(
         pid, tied, inherited = launcher.stdout.readline().split()
         node = int(pid)
         assert (tied, inherited) == ("True", "False")
-        assert _alive(node)
+        assert alive(node)
         os.kill(launcher.pid, signal.SIGKILL)
         launcher.wait(10)
-        wait_for(lambda: not _alive(node), 2.0, message="the node to end within 2 s of its launcher's SIGKILL")
+        wait_for(lambda: not alive(node), 2.0, message="the node to end within 2 s of its launcher's SIGKILL")
     finally:
         if launcher.poll() is None:
             launcher.kill()
             launcher.wait(10)
-        if node is not None and _alive(node):
+        if node is not None and alive(node):
             os.kill(node, signal.SIGKILL)

@@ -7,21 +7,7 @@ import signal
 import subprocess
 import urllib.request
 
-from rostest_support import NodeProcess, executable, ros_environment, wait_for
-
-
-def _children(pid):
-    """Live process ids whose parent is pid (from /proc)."""
-    found = []
-    for entry in filter(str.isdigit, os.listdir("/proc")):
-        try:
-            with open(f"/proc/{entry}/stat") as handle:
-                fields = handle.read().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[1]) == pid and fields[0] != "Z":
-            found.append(int(entry))
-    return found
+from rostest_support import NodeProcess, executable, graph_processes, ros_environment, wait_for
 
 
 def _state(url):
@@ -51,12 +37,13 @@ def test_console_sim_serves_the_page_for_the_simulated_rig_and_every_node_ends_w
         wait_for(lambda: _connected(url), 60, message="the table and frames in /api/state", processes=[proc])
         with urllib.request.urlopen(url, timeout=5) as response:
             assert b">STOP</button>" in response.read()
-        nodes = _children(proc.pid)
-        assert len(nodes) == 6      # rig_sim, imu_bridge, rotary_table, calib_solver, calib_sequencer, the console
+        nodes, servers = graph_processes(proc.pid)
+        assert sorted(nodes.values()) == ["calib_sequencer", "calib_solver", "imu_bridge", "operator_console",
+                                          "rig_sim", "rotary_table"], nodes
         proc.process.send_signal(signal.SIGTERM)
         proc.process.wait(30)
-        wait_for(lambda: not any(os.path.exists(f"/proc/{pid}") for pid in nodes), 10,
-                 message="every node of the graph ended")
+        wait_for(lambda: not any(os.path.exists(f"/proc/{pid}") for pid in [*nodes, *servers]), 10,
+                 message="every node of the graph and its fork servers ended")
     finally:
         proc.close()
 
@@ -71,7 +58,7 @@ def test_console_attach_adds_only_the_console_to_a_running_graph(tmp_path):
         url = wait_for(lambda: _url(console), 60, message="the console's URL", processes=[console, up])
         wait_for(lambda: _connected(url), 60, message="the running graph's table in /api/state",
                  processes=[console, up])
-        assert len(_children(console.pid)) == 1      # the console node only
+        assert list(graph_processes(console.pid)[0].values()) == ["operator_console"]   # the console node only
         console.process.send_signal(signal.SIGTERM)
         console.process.wait(30)
         assert up.alive()

@@ -43,6 +43,7 @@ PYTHON_KEYS = {
     "imucal": "python3-imucal-pip",
     "aiohttp": "python3-aiohttp-pip",
     "foxglove": "python3-foxglove-sdk-pip",
+    "setproctitle": "python3-setproctitle",
 }
 # ROS packages whose Python module has the package's name (interface packages: every *_msgs,
 # *_srvs, *_interfaces module). The project's own packages are added from src/.

@@ -499,11 +499,38 @@ class Esp301:
                 self.send(f"{axis}MO")
         return identity
 
-    def set_profile(self, axis, speed, accel, decel, jerk=None):
+    @staticmethod
+    def profile_commands(axis, speed, accel, decel, jerk=None):
         cmds = [f"{axis}VA{format_number(speed)}", f"{axis}AC{format_number(accel)}", f"{axis}AG{format_number(decel)}"]
         if jerk:
             cmds.append(f"{axis}JK{format_number(jerk)}")
-        self.send(*cmds)
+        return cmds
+
+    def set_profile(self, axis, speed, accel, decel, jerk=None):
+        self.send(*self.profile_commands(axis, speed, accel, decel, jerk))
+
+    def send_all(self, commands, guard=None):
+        """Setters on as few lines as MAX_LINE allows, then one drain of the error FIFO (a goal's preamble: one
+        round trip, not one per line). Raises ControllerError with the first error any of them caused."""
+        lines, line = [], ""
+        for command in commands:
+            joined = f"{line};{command}" if line else command
+            if line and len(joined) > MAX_LINE:
+                lines.append(line)
+                joined = command
+            line = joined
+        if line:
+            lines.append(line)
+        for text in lines:
+            self.send(text, check=False, guard=guard)
+        self.check(";".join(lines))
+
+    def prepare(self, axes, profiles=()):
+        """MO on the axes and the motion profiles (axis, speed, accel, decel, jerk) given: send_all."""
+        commands = [f"{a}MO" for a in _axes(axes)]
+        for profile in profiles:
+            commands += self.profile_commands(*profile)
+        self.send_all(commands)
 
     def set_speed(self, axis, speed):
         self.send(f"{axis}VA{format_number(speed)}")

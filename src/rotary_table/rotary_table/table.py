@@ -602,7 +602,7 @@ class Table:
         if self.on_poll is not None and not self._closing:   # closing: the node's publishers may be gone
             self.on_poll()
 
-    def _ready(self, run, need_home):
+    def _ready(self, run, need_home, profiles=()):
         with self._cond:
             # Just connected: the first poll of this connection is on its way.
             self._cond.wait_for(lambda: not self._connected or self._status_generation == self._generation,
@@ -617,8 +617,9 @@ class Table:
         self._drain_stale(run, "before the goal")
         # Faults from here on are this goal's.
         run.fault_seq = self._fault_seq
-        # A stop (AB) may have cut motor power on a real controller: power on before moving.
-        run.driver.motor_on(self.axes)
+        # A stop (AB) may have cut motor power on a real controller: power on before moving. The goal's motion
+        # profiles go on the same line(s), checked by one drain of the error FIFO.
+        run.driver.prepare(self.axes, profiles)
         run.powered_at = time.monotonic()
         self._check(run)
 
@@ -631,10 +632,10 @@ class Table:
             self._wait(run, lambda st: abs(st[self.inner].position - folded) < 1.0, 5 * self.poll_period + 1.0,
                        "the inner position to be redefined", since=time.monotonic())
 
-    def _speed_profile(self, run, speed):
+    def _profiles(self, speed):
+        """Both axes' motion profiles at speed (driver.prepare)."""
         lim = self.limits
-        for axis in self.axes:
-            run.driver.set_profile(axis, speed, lim.accel, lim.decel, lim.jerk)
+        return [(axis, speed, lim.accel, lim.decel, lim.jerk) for axis in self.axes]
 
     def _move_duration(self, distance, speed):
         lim = self.limits
@@ -643,10 +644,9 @@ class Table:
     # ---- home -------------------------------------------------------------------------------
 
     def _run_home(self, run):
-        self._ready(run, need_home=False)
-        self._unwind_inner(run)
         speed = self.limits.travel_speed
-        self._speed_profile(run, speed)
+        self._ready(run, need_home=False, profiles=self._profiles(speed))
+        self._unwind_inner(run)
         margin = self.config.timeout_margin
         outer = self._status[self.outer].position
         if abs(outer) > 1.0:
@@ -669,12 +669,11 @@ class Table:
     def _run_move_to(self, run):
         goal = run.goal
         speed = self.limits.check_move(goal.inner_angle, goal.outer_angle, goal.speed)
-        self._ready(run, need_home=True)
+        self._ready(run, need_home=True, profiles=self._profiles(speed))
         self._unwind_inner(run)
         status = self._status
         targets = {self.inner: goal.inner_angle, self.outer: goal.outer_angle}
         duration = max(self._move_duration(targets[a] - status[a].position, speed) for a in self.axes)
-        self._speed_profile(run, speed)
         run.driver.start_motion(absolute=targets, guard=self._unstopped(run))
         since = time.monotonic()
         tol = self.config.position_tolerance
@@ -692,7 +691,9 @@ class Table:
     def _run_rotate(self, run):
         goal = run.goal
         rates = {self.inner: goal.inner_rate, self.outer: goal.outer_rate}
-        self._ready(run, need_home=True)
+        lim = self.limits
+        self._ready(run, need_home=True, profiles=[(axis, abs(rate), lim.accel, lim.decel, lim.jerk)
+                                                   for axis, rate in rates.items() if rate])
         # Checked again from where the outer axis now stands, before anything moves.
         try:
             self.limits.check_rotate(goal.inner_rate, goal.outer_rate, goal.duration, self.tracker.wrap,
@@ -700,12 +701,10 @@ class Table:
         except OutOfLimitsError as exc:
             raise GoalEnd("aborted", REJECTED, str(exc)) from None
         self._unwind_inner(run)
-        lim = self.limits
         absolute, indefinite = {}, {}
         for axis, rate in rates.items():
             if rate == 0:
                 continue
-            run.driver.set_profile(axis, abs(rate), lim.accel, lim.decel, lim.jerk)
             if axis == self.outer:
                 # Never MV on the outer axis: a move to the end of the wrap at the rate lets the controller
                 # itself stop there, whatever happens to this node or the link.

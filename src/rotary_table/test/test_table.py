@@ -17,6 +17,12 @@ POLL = 0.05
 MOTION = ("PA", "PR", "MV", "OR", "MO", "DH")
 
 
+def moving(commands, names=MOTION):
+    """The commands (one each, as the emulator logs them) that set motion up or start it; queries (1MO?) only
+    read, and a poll already under way when the table closes may still send them."""
+    return [c for c in commands if c[1:3] in names and not c.endswith("?")]
+
+
 class FakeLink:
     """The goal's sender as the core sees it (our own GoalLink protocol): a cancel flag and a feedback log."""
 
@@ -143,7 +149,7 @@ def test_rejected_goal_sends_nothing(rig):
     outcome = Goal(table, "rotate", inner_rate=0.0, outer_rate=10.0, duration=36.0).result()
     assert outcome.state == "aborted" and outcome.code == table_module.REJECTED
     assert "(limit cable_wrap)" in outcome.message
-    assert not [c for _, c in emu.commands[before:] if c[1:3] in MOTION + ("VA",)]
+    assert not moving([c for _, c in emu.commands[before:]], MOTION + ("VA",))
 
 
 def test_cancel_preemption_and_stop(rig):
@@ -286,7 +292,7 @@ def test_close_during_a_goal_sends_ab_and_nothing_after(emulator):
         # The port is closed: what was written is on its way to the emulator.
         wait_for(lambda: "AB" in sent(emulator, t0), 5, message="AB on the wire")
         after = sent(emulator, t0)
-        assert after and after[0] == "AB" and not [c for c in after if c[1:3] in MOTION], after
+        assert after and after[0] == "AB" and not moving(after), after
         assert standing(emulator)
     finally:
         poller.stop()
