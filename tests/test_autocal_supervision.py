@@ -1,5 +1,6 @@
 """No node outlives the autocal command: SIGKILL of `autocal calibrate` mid-rotation ends every node it
-started within 2 s, and the table node stops the table (AB) on its way out.
+started (and the fork server they were started from) within 2 s, and the table node stops the table (AB) on its
+way out.
 
 The rig here is the test's own (both emulators in this process, as the hardware would be), so the
 emulator's wire is read after every node has gone and nothing but the test can hide the AB.
@@ -12,33 +13,9 @@ import sys
 import time
 
 from rig_sim.rig import RigOptions, SimulatedRig
-from rostest_support import ROOT, executable, ros_environment, wait_for
+from rostest_support import ROOT, alive, executable, graph_processes, ros_environment, wait_for
 
 SHORT = ROOT / "src" / "calib_sequencer" / "procedures" / "short.yaml"
-
-
-def _children(pid):
-    """Process ids whose parent is pid (from /proc)."""
-    found = []
-    for entry in os.listdir("/proc"):
-        if not entry.isdigit():
-            continue
-        try:
-            with open(f"/proc/{entry}/stat") as handle:
-                fields = handle.read().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[1]) == pid:
-            found.append(int(entry))
-    return found
-
-
-def _alive(pid):
-    try:
-        with open(f"/proc/{pid}/stat") as handle:
-            return handle.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except OSError:
-        return False
 
 
 def _rotating(emu):
@@ -63,13 +40,16 @@ def test_sigkill_of_calibrate_mid_rotation_ends_every_node_and_stops_the_table(t
             stdin=subprocess.DEVNULL, start_new_session=True)
         wait_for(lambda: _rotating(rig.table) or proc.poll() is not None, 120, message="a ROTATE step on the table")
         assert proc.poll() is None, f"autocal calibrate ended with {proc.returncode} before the first rotation"
-        nodes = _children(proc.pid)
-        assert len(nodes) == 4, f"expected the four nodes of a real rig as children, found {nodes}"
+        # The command's one child is its fork server (autocal/forkserver.py); the nodes are the server's.
+        found, servers = graph_processes(proc.pid)
+        assert len(servers) == 1, f"expected the command's fork server, found {servers}"
+        assert sorted(found.values()) == ["calib_sequencer", "calib_solver", "imu_bridge", "rotary_table"], found
+        nodes = [*found, *servers]
         killed_at = time.monotonic()
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(10)
-        wait_for(lambda: not any(_alive(pid) for pid in nodes), 2.0,
-                 message=f"every node ({nodes}) to exit within 2 s of the SIGKILL")
+        wait_for(lambda: not any(alive(pid) for pid in nodes), 2.0,
+                 message=f"every node and the fork server ({nodes}) to exit within 2 s of the SIGKILL")
         gone_after = time.monotonic() - killed_at
         aborts = [t for t, command in rig.table.commands if command == "AB" and t >= killed_at]
         after = [command for t, command in rig.table.commands if t >= killed_at]
@@ -81,7 +61,7 @@ def test_sigkill_of_calibrate_mid_rotation_ends_every_node_and_stops_the_table(t
             proc.kill()
             proc.wait(10)
         for pid in nodes:
-            if _alive(pid):
+            if alive(pid):
                 os.kill(pid, signal.SIGKILL)
         rig.stop()
 
@@ -94,25 +74,52 @@ def test_a_node_started_by_hand_is_not_ended_by_the_death_of_another_process(tmp
     node = int(shell.stdout.readline())
     try:
         shell.wait(10)
-        assert _alive(node)
+        assert alive(node)
         deadline = time.monotonic() + 2.0
-        wait_for(lambda: time.monotonic() > deadline or not _alive(node), 5, message="2 s to pass")
-        assert _alive(node), "a node started by hand ended with the shell that started it"
+        wait_for(lambda: time.monotonic() > deadline or not alive(node), 5, message="2 s to pass")
+        assert alive(node), "a node started by hand ended with the shell that started it"
     finally:
-        if _alive(node):
+        if alive(node):
             os.kill(node, signal.SIGTERM)
-            wait_for(lambda: not _alive(node), 10, message="the hand-started node to end")
+            wait_for(lambda: not alive(node), 10, message="the hand-started node to end")
 
 
-def test_the_fork_hooks_are_registered_before_any_thread_of_the_command_starts():
-    # Graph.start forks with a preexec_fn, which runs the fork hooks; a module that registers its hook in
-    # another thread during that fork gets its "after" half run without its "before" half (the suite's soak:
-    # "RuntimeError: cannot release un-acquired lock" from logging in the output of `autocal calibrate` with a
-    # wrong --store, whose check imports its modules in a thread). Importing the graph runner, as the command
-    # does before it starts any thread, must register the standard library's paired hooks.
-    code = ("import sys; import autocal.graph; "
-            "print(' '.join(m for m in ('logging', 'concurrent.futures.thread') if m in sys.modules))")
-    out = subprocess.run([sys.executable, "-c", code], env=ros_environment(), capture_output=True, text=True,
-                         timeout=60)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.split() == ["logging", "concurrent.futures.thread"], out.stdout
+TIE = ("import os, sys, time; from autocal_core.supervision import PARENT_ENV, die_with_parent; "
+       "tied = die_with_parent(); print(tied, PARENT_ENV in os.environ, flush=True); "
+       "sys.stdin.readline()")
+
+
+def test_a_node_whose_launcher_is_already_gone_ends_at_once():
+    # The launcher may die between starting a node and the node's prctl: the node then sees another parent.
+    env = ros_environment()
+    env["AUTOCAL_PARENT_PID"] = "1"   # not this test's process: as if the launcher had gone and init adopted it
+    done = subprocess.run([sys.executable, "-c", TIE], env=env, capture_output=True, text=True, timeout=60)
+    assert done.returncode == -signal.SIGTERM, (done.returncode, done.stdout, done.stderr)
+    assert done.stdout == ""
+
+
+def test_the_tie_ends_the_node_when_its_launcher_is_killed_and_is_not_inherited():
+    # The launcher: a Python process that starts the "node" with its own pid in the environment, as
+    # autocal.graph does, and reports the node's pid; the node reports that the variable is gone from its
+    # environment (a process it starts is not tied to a parent it does not have).
+    launcher_code = ("import os, subprocess, sys; env = dict(os.environ, AUTOCAL_PARENT_PID=str(os.getpid())); "
+                     f"node = subprocess.Popen([sys.executable, '-c', {TIE!r}], env=env, stdin=subprocess.PIPE, "
+                     "stdout=subprocess.PIPE, text=True, start_new_session=True); "
+                     "print(node.pid, node.stdout.readline().strip(), flush=True); sys.stdin.readline()")
+    launcher = subprocess.Popen([sys.executable, "-c", launcher_code], env=ros_environment(), stdin=subprocess.PIPE,
+                                stdout=subprocess.PIPE, text=True, start_new_session=True)
+    node = None
+    try:
+        pid, tied, inherited = launcher.stdout.readline().split()
+        node = int(pid)
+        assert (tied, inherited) == ("True", "False")
+        assert alive(node)
+        os.kill(launcher.pid, signal.SIGKILL)
+        launcher.wait(10)
+        wait_for(lambda: not alive(node), 2.0, message="the node to end within 2 s of its launcher's SIGKILL")
+    finally:
+        if launcher.poll() is None:
+            launcher.kill()
+            launcher.wait(10)
+        if node is not None and alive(node):
+            os.kill(node, signal.SIGKILL)

@@ -1,13 +1,5 @@
 """The whole-graph runner: starts the rig's node executables as `ros2 run` would and ends them."""
 
-# The standard library's modules that register fork hooks (os.register_at_fork) are imported here, in the
-# command's main thread before any other thread runs: Popen with a preexec_fn (Graph.start) runs the hooks, and
-# a module first imported by another thread during a fork adds its "after" hook without its "before" half
-# having run (logging then printed "RuntimeError: cannot release un-acquired lock" into the command's output:
-# seen in the suite's soak, the store's check importing its modules in a thread beside the graph's start).
-import concurrent.futures.thread  # noqa: F401
-import ctypes
-import logging  # noqa: F401
 import os
 import pathlib
 import signal
@@ -15,7 +7,8 @@ import subprocess
 import time
 
 from ament_index_python.packages import PackageNotFoundError, get_package_prefix, get_package_share_directory
-from autocal_core import dds
+from autocal import forkserver
+from autocal_core import dds, supervision
 
 # Start order: the simulator first (its links must exist before the drivers open them).
 NODES = ("rig_sim", "imu_bridge", "rotary_table", "calib_solver", "calib_sequencer")
@@ -23,26 +16,6 @@ NODES = ("rig_sim", "imu_bridge", "rotary_table", "calib_solver", "calib_sequenc
 
 class GraphError(RuntimeError):
     """A node could not be started or ended while starting."""
-
-
-# Linux prctl(2): the signal a process gets when the thread that started it ends.
-_PR_SET_PDEATHSIG = 1
-# The process's own symbols (libc's among them): find_library would run ldconfig on every start.
-_LIBC = ctypes.CDLL(None, use_errno=True)
-
-
-def _dies_with(parent_pid):
-    """A preexec_fn: the child gets SIGTERM when its parent ends in any way, SIGKILL included.
-
-    SIGTERM, not SIGKILL, so each node shuts down as on Ctrl-C (the table node sends AB first).
-    The signal survives the exec of the node's executable. A parent that died between fork and
-    prctl is caught by the getppid check. Only async-signal-safe calls here (the parent may have threads).
-    """
-    def preexec():
-        _LIBC.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
-        if os.getppid() != parent_pid:
-            os.kill(os.getpid(), signal.SIGTERM)
-    return preexec
 
 
 def dds_profile():
@@ -105,10 +78,14 @@ def _ros_value(value):
 class Graph:
     """Node processes of one rig; each gets the rig's parameter file and its own overrides.
 
-    No node outlives the command: each is started with a parent-death signal (SIGTERM), so a
-    `kill -9` of autocal still ends every node it started (within about a second) and stops the table.
-    Start nodes from the thread that lives as long as the graph (the main thread): the kernel sends
-    the signal when the starting thread ends.
+    The nodes are forked from a fork server (autocal.forkserver, docs/contracts.md) that has their modules
+    imported: the one the autocal executable started as the command began, else one started here with the
+    graph's first node. A package the server does not know is started from its executable.
+    No node outlives the command: a parent-death signal (SIGTERM) ties the server to the command and each node
+    to the server (autocal_core.supervision), so a `kill -9` of autocal still ends every node it started
+    (within about a second) and stops the table.
+    Create the graph and start nodes from the thread that lives as long as the graph (the main thread): the
+    kernel sends the signal when the starting thread ends.
     """
 
     def __init__(self, params_file, log_dir, env, namespace="/"):
@@ -121,6 +98,7 @@ class Graph:
             self.params_file = namespaced_params_file(self.params_file, namespace, self.log_dir.parent)
         self.processes = {}
         self._interrupted = set()
+        self.server = forkserver.take()
 
     def start(self, package, overrides=None):
         command = [str(node_executable(package)), "--ros-args", "--params-file", str(self.params_file)]
@@ -128,11 +106,28 @@ class Graph:
             command += ["-r", f"__ns:={self.namespace}"]
         for name, value in (overrides or {}).items():
             command += ["-p", f"{name}:={_ros_value(value)}"]
-        log = open(self.log_dir / f"{package}.log", "wb")
+        log_path = self.log_dir / f"{package}.log"
+        env = dds.environment_for(package, self.env)
+        if package in forkserver.TARGETS:
+            try:
+                if self.server is None:
+                    # A rig's node: the first one's module first, the rest of the rig's after; another (the
+                    # console) its own only.
+                    first = forkserver.TARGETS[package]
+                    preload = (first, *(t for t in forkserver.PRELOAD if t != first)) \
+                        if first in forkserver.PRELOAD else (first,)
+                    self.server = forkserver.ForkServer(preload=preload, env=self.env)
+                self.processes[package] = (self.server.spawn(package, command, env, log_path), None)
+            except (OSError, forkserver.ForkServerError) as exc:
+                raise GraphError(f"cannot start {package}: {exc}") from exc
+            return self.processes[package][0]
+        log = open(log_path, "wb")
         try:
+            # The node ties itself to this process (autocal_core.supervision) as its executable starts.
+            env = dict(env, **{supervision.PARENT_ENV: str(os.getpid())})
             self.processes[package] = (subprocess.Popen(
-                command, env=dds.environment_for(package, self.env), stdout=log, stderr=subprocess.STDOUT,
-                stdin=subprocess.DEVNULL, start_new_session=True, preexec_fn=_dies_with(os.getpid())), log)
+                command, env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                start_new_session=True), log)
         except OSError as exc:
             log.close()
             raise GraphError(f"cannot start {package}: {exc}") from exc
@@ -169,6 +164,10 @@ class Graph:
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait(5)
-            log.close()
+            if log is not None:
+                log.close()
         self.processes.clear()
         self._interrupted.clear()
+        if self.server is not None:
+            self.server.close()
+            self.server = None

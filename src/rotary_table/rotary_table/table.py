@@ -34,8 +34,17 @@ CLIENT_GONE = -20
 
 # How far from home the outer axis' backstop target stays inside the wrap (deg).
 WRAP_MARGIN = 0.001
-# s after the motion profile's end that a goal polls itself (the controller's trajectory has ended by then).
-EXPECT_MARGIN = 0.01
+# s after the motion profile's end that a goal polls itself: the line's way to the controller (a poll that comes
+# too early is followed by others every FOLLOW_POLL_S, below).
+EXPECT_MARGIN = 0.003
+# s between a home search's polls from the goal itself: how long the search takes, the table cannot know, and
+# the timer's polls (poll_period) would see its end up to a period late, at the start and the end of a run.
+HOME_POLL_S = 0.02
+# A poll at the profile's end that finds the motion not over yet (the line reached the controller late, a real
+# stage settling in position) is followed by the goal's own polls every FOLLOW_POLL_S for FOLLOW_S, not by the
+# timer's next one up to a period later.
+FOLLOW_POLL_S = 0.01
+FOLLOW_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -153,6 +162,7 @@ class Table:
         self._losses = {}           # generation -> (code, text) that ended it
         self._identity = None
         self._next_connect = 0.0
+        self._port_absent = False
         self._reconnects = 0
         self._status = None
         self._status_time = 0.0
@@ -177,6 +187,20 @@ class Table:
     def closing(self):
         return self._closing
 
+    @property
+    def awaiting_port(self):
+        """Not connected, and the port did not exist at the last attempt (a simulator's pty, a USB adapter to
+        be plugged in): a poll connects as soon as it appears."""
+        return self._port_absent and not self._connected and not self._closing
+
+    @property
+    def ever_connected(self):
+        return self._reconnects > 0
+
+    def port_appeared(self):
+        """The port awaited (awaiting_port) now exists: a poll connects."""
+        return self.awaiting_port and os.path.exists(self.config.port)
+
     def _axis_settings(self):
         lim = self.limits
         common = dict(max_speed=lim.max_speed, max_accel=max(lim.accel, lim.decel), speed=lim.travel_speed,
@@ -196,15 +220,18 @@ class Table:
         except Esp301Error as exc:
             if driver is not None:
                 driver.close()
-            # A port that does not exist (yet) is tried again at the next poll: a controller plugged in,
-            # or a simulator's pty created, connects at once; one that exists and fails waits the period.
-            self._next_connect = time.monotonic() + (0.0 if not os.path.exists(c.port) else c.reconnect_period)
+            # A port that does not exist (yet) is tried again at the next poll (awaiting_port: the node looks
+            # for it more often until its first connection): a controller plugged in, or a simulator's pty
+            # created, connects at once; one that exists and fails waits the period.
+            self._port_absent = not os.path.exists(c.port)
+            self._next_connect = 0.0 if self._port_absent else time.monotonic() + c.reconnect_period
             if self._last_error != (exc.code, exc.text):
                 self.log.warning(f"cannot start the controller on {c.port}: {exc}")
             self._last_error = (exc.code, exc.text)
             return False
         with self._cond:
             self._driver, self._identity, self._connected = driver, identity, True
+            self._port_absent = False
             # Polls of the lost connection say nothing about this one: goals wait for a poll of their own.
             self._generation += 1
             self._reconnects += 1
@@ -252,9 +279,11 @@ class Table:
         with self._cond:
             connected, driver, generation = self._connected, self._driver, self._generation
         if not connected:
-            if time.monotonic() >= self._next_connect:
-                self._connect()
-            return
+            if time.monotonic() < self._next_connect or not self._connect():
+                return
+            # Connected: the axes are read at once (goals and clients wait for a state of this connection).
+            with self._cond:
+                driver, generation = self._driver, self._generation
         started = time.monotonic()
         try:
             status = {axis: driver.status(axis) for axis in self.axes}
@@ -515,23 +544,36 @@ class Table:
         return self._wait(run, lambda st: all(s.done for s in st.values()), stopping + self.config.timeout_margin,
                           "the axes to stand", check=check, expect=time.monotonic() + stopping + EXPECT_MARGIN)
 
-    def _wait(self, run, until, timeout, what, check=True, since=None, expect=None):
+    def _wait(self, run, until, timeout, what, check=True, since=None, expect=None, every=None):
         """Waits for a poll started after since that satisfies until(status), giving feedback; GoalEnd otherwise.
 
         since must be taken after the command the wait is about has been sent: a poll started before it
         may read the axes as they were (a move done at its start position). expect: when (monotonic) the
-        motion profile says until() holds; the goal polls once then itself, and the timer's polls go on.
+        motion profile says until() holds; the goal polls once then itself (and every FOLLOW_POLL_S for
+        FOLLOW_S while until() does not hold), and the timer's polls go on. every: the goal polls itself
+        whenever no poll has read the axes for that long (a motion whose end no profile tells).
         """
         since = time.monotonic() if since is None else since
         deadline = time.monotonic() + timeout
+        every_until = math.inf
         while True:
             pause = self.poll_period
+            if every is not None and time.monotonic() > every_until:
+                every = None
+            if every is not None:
+                due = self._status_time + every - time.monotonic()
+                if due <= 0:
+                    self._poll_now()
+                    due = every
+                pause = min(pause, due)
             if expect is not None:
                 pause = min(pause, expect - time.monotonic())
                 if pause <= 0:
                     if self._status_time < expect:   # no poll has read the axes since the expected moment
                         self._poll_now()
                     expect = None                    # (its status is looked at below, without waiting)
+                    if every is None:
+                        every, every_until = FOLLOW_POLL_S, time.monotonic() + FOLLOW_S
             with self._cond:
                 seq, stop0, fault0 = self._status_seq, self._stop_seq, self._fault_seq
                 self._cond.wait_for(lambda: self._status_seq != seq or self._stop_seq != stop0
@@ -560,7 +602,7 @@ class Table:
         if self.on_poll is not None and not self._closing:   # closing: the node's publishers may be gone
             self.on_poll()
 
-    def _ready(self, run, need_home):
+    def _ready(self, run, need_home, profiles=()):
         with self._cond:
             # Just connected: the first poll of this connection is on its way.
             self._cond.wait_for(lambda: not self._connected or self._status_generation == self._generation,
@@ -575,8 +617,9 @@ class Table:
         self._drain_stale(run, "before the goal")
         # Faults from here on are this goal's.
         run.fault_seq = self._fault_seq
-        # A stop (AB) may have cut motor power on a real controller: power on before moving.
-        run.driver.motor_on(self.axes)
+        # A stop (AB) may have cut motor power on a real controller: power on before moving. The goal's motion
+        # profiles go on the same line(s), checked by one drain of the error FIFO.
+        run.driver.prepare(self.axes, profiles)
         run.powered_at = time.monotonic()
         self._check(run)
 
@@ -589,10 +632,10 @@ class Table:
             self._wait(run, lambda st: abs(st[self.inner].position - folded) < 1.0, 5 * self.poll_period + 1.0,
                        "the inner position to be redefined", since=time.monotonic())
 
-    def _speed_profile(self, run, speed):
+    def _profiles(self, speed):
+        """Both axes' motion profiles at speed (driver.prepare)."""
         lim = self.limits
-        for axis in self.axes:
-            run.driver.set_profile(axis, speed, lim.accel, lim.decel, lim.jerk)
+        return [(axis, speed, lim.accel, lim.decel, lim.jerk) for axis in self.axes]
 
     def _move_duration(self, distance, speed):
         lim = self.limits
@@ -601,10 +644,9 @@ class Table:
     # ---- home -------------------------------------------------------------------------------
 
     def _run_home(self, run):
-        self._ready(run, need_home=False)
-        self._unwind_inner(run)
         speed = self.limits.travel_speed
-        self._speed_profile(run, speed)
+        self._ready(run, need_home=False, profiles=self._profiles(speed))
+        self._unwind_inner(run)
         margin = self.config.timeout_margin
         outer = self._status[self.outer].position
         if abs(outer) > 1.0:
@@ -615,7 +657,7 @@ class Table:
                        since=since, expect=since + duration + EXPECT_MARGIN)
         run.driver.home(self.axes, self.config.home_mode, guard=self._unstopped(run))
         self._wait(run, lambda st: all(s.done for s in st.values()), self.config.home_timeout,
-                   "the home search", since=time.monotonic())
+                   "the home search", since=time.monotonic(), every=HOME_POLL_S)
         with self._cond:
             self.tracker.set_home(0.0)
             self._homed = True
@@ -627,12 +669,11 @@ class Table:
     def _run_move_to(self, run):
         goal = run.goal
         speed = self.limits.check_move(goal.inner_angle, goal.outer_angle, goal.speed)
-        self._ready(run, need_home=True)
+        self._ready(run, need_home=True, profiles=self._profiles(speed))
         self._unwind_inner(run)
         status = self._status
         targets = {self.inner: goal.inner_angle, self.outer: goal.outer_angle}
         duration = max(self._move_duration(targets[a] - status[a].position, speed) for a in self.axes)
-        self._speed_profile(run, speed)
         run.driver.start_motion(absolute=targets, guard=self._unstopped(run))
         since = time.monotonic()
         tol = self.config.position_tolerance
@@ -650,7 +691,9 @@ class Table:
     def _run_rotate(self, run):
         goal = run.goal
         rates = {self.inner: goal.inner_rate, self.outer: goal.outer_rate}
-        self._ready(run, need_home=True)
+        lim = self.limits
+        self._ready(run, need_home=True, profiles=[(axis, abs(rate), lim.accel, lim.decel, lim.jerk)
+                                                   for axis, rate in rates.items() if rate])
         # Checked again from where the outer axis now stands, before anything moves.
         try:
             self.limits.check_rotate(goal.inner_rate, goal.outer_rate, goal.duration, self.tracker.wrap,
@@ -658,12 +701,10 @@ class Table:
         except OutOfLimitsError as exc:
             raise GoalEnd("aborted", REJECTED, str(exc)) from None
         self._unwind_inner(run)
-        lim = self.limits
         absolute, indefinite = {}, {}
         for axis, rate in rates.items():
             if rate == 0:
                 continue
-            run.driver.set_profile(axis, abs(rate), lim.accel, lim.decel, lim.jerk)
             if axis == self.outer:
                 # Never MV on the outer axis: a move to the end of the wrap at the rate lets the controller
                 # itself stop there, whatever happens to this node or the link.
