@@ -117,7 +117,7 @@ class ParameterClients:
         self._made = {}
         self._values = {}       # target -> its parameters, read ahead and kept current
         self._asking = {}       # target -> True while its read ahead is out, False once an event came meanwhile
-        self._lock = threading.Lock()
+        self._lock = threading.Condition()
         node.create_subscription(ParameterEvent, "/parameter_events", self._on_event, qos_profile_parameter_events,
                                  callback_group=callback_group)
 
@@ -148,6 +148,7 @@ class ParameterClients:
                 if values and self._asking.get(target):
                     self._values[target] = values
                 self._asking.pop(target, None)
+                self._lock.notify_all()
 
     def _on_event(self, event):
         namespace, _, name = event.node.rpartition("/")
@@ -164,9 +165,13 @@ class ParameterClients:
             for parameter in event.deleted_parameters:
                 values.pop(parameter.name, None)
 
-    def known(self, target):
-        """A copy of a node's parameters as read ahead and kept current; None when they must be read now."""
+    def known(self, target, timeout=0.0):
+        """A copy of a node's parameters as read ahead and kept current; None when they must be read now.
+
+        timeout: s to wait for a read ahead under way (it was asked first: its answer comes before a new one's).
+        """
         with self._lock:
+            self._lock.wait_for(lambda: target not in self._asking or self.closing(), timeout)
             values = self._values.get(target)
             return None if values is None else dict(values)
 
@@ -199,12 +204,15 @@ def graph_parameters(clients, closing=lambda: False, timeout=1.0, expect=()):
     while (not set(expect) <= {name for name, _ in targets} and time.monotonic() < deadline and not closing()):
         time.sleep(0.05)  # polls the graph: rclpy offers no wait for a node's services
         targets = clients.targets()
-    answers = {target: clients.known(target) for target in targets}
+    # A read ahead still under way is waited for (it may have lost its first answers already); the wait is
+    # the whole timeout at most, shared by the nodes (they are read in parallel).
+    answers = {target: clients.known(target, max(0.0, deadline - time.monotonic())) for target in targets}
     unknown = [target for target, values in answers.items() if values is None]
     made = {target: clients.of(target) for target in unknown}
     if unknown:
         with concurrent.futures.ThreadPoolExecutor(max_workers=len(unknown)) as pool:
-            answers.update(zip(unknown, pool.map(lambda t: _query(*made[t], timeout, closing), unknown)))
+            left = max(0.1, deadline - time.monotonic())
+            answers.update(zip(unknown, pool.map(lambda t: _query(*made[t], left, closing), unknown)))
     found = {}
     for (name, namespace), values in answers.items():
         if values:
