@@ -12,6 +12,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from std_srvs.srv import Trigger
 
 from autocal_core import services
@@ -74,10 +75,12 @@ class RigClient:
                         for key, client in self.actions.items()}
         self.stop_client = self.node.create_client(Trigger, "table/stop")
         self.table_state = None
-        self.frame = None
+        self._frame = None
         self.frames = 0
         self.node.create_subscription(TableState, "table/state", self._on_state, 10)
-        self.node.create_subscription(RawFrame, "imu/raw_frame", self._on_frame, 50)
+        # Kept serialised: a calibration counts the frames only, 50 a second for the whole run, and deserialising
+        # each (its arrays) was most of the command's CPU; `frame` deserialises the latest when asked.
+        self.node.create_subscription(RawFrame, "imu/raw_frame", self._on_frame, 50, raw=True)
 
     def _spin(self):
         try:
@@ -95,9 +98,15 @@ class RigClient:
     def _on_state(self, msg):
         self.table_state = msg
 
-    def _on_frame(self, msg):
-        self.frame = msg
+    def _on_frame(self, data):
+        self._frame = data
         self.frames += 1
+
+    @property
+    def frame(self):
+        """The latest raw frame (calib_interfaces/RawFrame); None before the first."""
+        data = self._frame
+        return None if data is None else deserialize_message(data, RawFrame)
 
     @staticmethod
     def wait(predicate, timeout, what, alive=lambda: None, interval=0.05):
