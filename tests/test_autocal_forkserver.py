@@ -99,3 +99,23 @@ def test_the_autocal_executable_starts_its_server_early_for_calibrate_only(tmp_p
         done = subprocess.run(["python3", "-c", probe, *argv], env=ros_environment(), capture_output=True,
                               text=True, timeout=60)
         assert done.stdout.strip() == expected, (argv, done.stdout, done.stderr)
+
+
+def test_a_folder_in_the_working_directory_does_not_shadow_a_nodes_module(tmp_path, monkeypatch):
+    # `python -m` puts the working directory first on sys.path; the server is started with -P, as an executable
+    # (whose own folder comes first instead) would not see it either.
+    shadow = tmp_path / "rotary_table"
+    shadow.mkdir()
+    (shadow / "__init__.py").write_text("raise ImportError('the working directory shadowed rotary_table')\n")
+    monkeypatch.chdir(tmp_path)
+    made = forkserver.ForkServer(env=ros_environment())
+    node = None
+    try:
+        node, _, log = _table_node(made, tmp_path, name="fs_cwd_table")
+        assert "shadowed" not in log.read_text()
+        node.send_signal(signal.SIGINT)
+        assert node.wait(20) == 0
+    finally:
+        if node is not None and node.returncode is None:
+            node.kill()
+        made.close()

@@ -234,7 +234,9 @@ class ForkServer:
         env = dict(os.environ if env is None else env)
         env["AUTOCAL_PARENT_PID"] = str(os.getpid())
         modules = ["setproctitle", *(target.split(":")[0] for target in preload)]
-        self.process = subprocess.Popen([sys.executable, "-u", "-m", "autocal.forkserver", *modules],
+        # -P: the working directory is not put first on sys.path (-m would: a folder there named like a module
+        # would shadow it); the nodes import what their executables would import.
+        self.process = subprocess.Popen([sys.executable, "-P", "-u", "-m", "autocal.forkserver", *modules],
                                         stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env,
                                         start_new_session=True)
         self.changed = threading.Condition()
