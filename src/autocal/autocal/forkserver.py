@@ -219,9 +219,6 @@ class Node:
         if self.returncode is None:
             self._server.send({"signal": self.ident, "number": int(number)})
 
-    def terminate(self):
-        self.send_signal(signal.SIGTERM)
-
     def kill(self):
         self.send_signal(signal.SIGKILL)
 
@@ -296,6 +293,13 @@ class ForkServer:
             self.process.kill()
             self.process.wait()
         self._reader.join(timeout)
+
+
+def preload_for(package):
+    """What a server started for `package` imports: a rig's node first, the rest of the rig's after it; any other
+    (the console) its own only."""
+    first = TARGETS[package]
+    return (first, *(t for t in PRELOAD if t != first)) if first in PRELOAD else (first,)
 
 
 _early = None

@@ -111,12 +111,7 @@ class Graph:
         if package in forkserver.TARGETS:
             try:
                 if self.server is None:
-                    # A rig's node: the first one's module first, the rest of the rig's after; another (the
-                    # console) its own only.
-                    first = forkserver.TARGETS[package]
-                    preload = (first, *(t for t in forkserver.PRELOAD if t != first)) \
-                        if first in forkserver.PRELOAD else (first,)
-                    self.server = forkserver.ForkServer(preload=preload, env=self.env)
+                    self.server = forkserver.ForkServer(preload=forkserver.preload_for(package), env=self.env)
                 self.processes[package] = (self.server.spawn(package, command, env, log_path), None)
             except (OSError, forkserver.ForkServerError) as exc:
                 raise GraphError(f"cannot start {package}: {exc}") from exc
